@@ -1,0 +1,47 @@
+# Set-up and everyday commands. Every target creates .venv (Python >= 3.12, pinned dependencies) first.
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+export JAX_PLATFORMS ?= cpu
+
+.PHONY: help demo test test-slow lint format bench clean
+
+help:
+	@echo "make demo       train two occupants and simulate them (small default run)"
+	@echo "make test       run the test suite (creates .venv on first use)"
+	@echo "make test-slow  run the long checks marked 'slow'"
+	@echo "make lint       ruff check and format check"
+	@echo "make bench      print simulation throughput"
+
+$(STAMP): pyproject.toml constraints.txt scripts/find-python.sh
+	@if [ ! -x $(PY) ]; then \
+	  interpreter=$$(scripts/find-python.sh) || exit 1; \
+	  echo "creating $(VENV) with $$interpreter"; \
+	  "$$interpreter" -m venv $(VENV) || exit 1; \
+	fi
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -c constraints.txt -e '.[test]'
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/bayes-home simulate --occupants a b --episodes 50
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -m slow
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: $(STAMP)
+	$(VENV)/bin/ruff format .
+	$(VENV)/bin/ruff check --fix .
+
+bench: $(STAMP)
+	$(VENV)/bin/bayes-home bench
+
+clean:
+	rm -rf $(VENV) .cache .pytest_cache

@@ -1,0 +1,1 @@
+"""What is derived from the models: belief filter, estimators, divergences, rules, diagnostics."""
