@@ -1,0 +1,316 @@
+"""``bayes-home identify`` (who was home in each logged episode) and ``bayes-home fit-pool``."""
+
+import argparse
+import json
+import math
+from typing import NamedTuple
+
+import jax
+import numpy as np
+
+from bayes_home.steplog import read_step_log, step_log_to_episodes
+from inference import (
+    LIKELIHOODS,
+    TAU_TWO_OCCUPANTS,
+    FilterConfig,
+    Pool,
+    bayes_rule,
+    filter_episode,
+    filter_params,
+    fit_preferences,
+    jsd_rule,
+    load_pool,
+    moments_to_preferences,
+    save_pool,
+)
+from models import EpisodeBatch
+
+__all__ = [
+    "BAYES_THRESHOLD",
+    "REPRESENTATIONS",
+    "RULES",
+    "EpisodeIdentification",
+    "add_parser",
+    "fit_pool",
+    "identify_episodes",
+    "run_fit_pool",
+    "run_identify",
+]
+
+RULES = ("bayes", "jsd")
+REPRESENTATIONS = {"12d": 3, "4d": 1}  # preference rows: one per activity, or one shared
+BAYES_THRESHOLD = 0.5  # [choice] declare "new" when P(new | episode) exceeds one half
+
+_POOL_HELP = """\
+The pool file is the JSON list of known occupants and their Gaussian temperature/humidity
+preferences, one entry per activity (three for the 12d representation, one for 4d):
+
+  {"occupants": [{"name": "a",
+                  "temperature": {"mean": [26.0, 24.0, 22.0], "std": [0.7, 0.7, 0.7]},
+                  "humidity": {"mean": [50.0, 50.0, 50.0], "std": [1.2, 1.2, 1.2]}}]}
+
+Temperatures in degC, humidities in %RH. 'bayes-home fit-pool' writes one from a labelled log.
+The log is a step-log CSV ('bayes-home simulate' writes one); only the columns episode,
+activity, temperature and humidity are needed, 'valid' is honoured when present and rows with
+a missing temperature or humidity are skipped."""
+
+_IDENTIFY_EPILOG = f"""{_POOL_HELP}
+
+Examples:
+  bayes-home identify --pool pool.json log.csv
+  bayes-home identify --pool pool.json log.csv --rule jsd --tau 0.13 --json
+  bayes-home identify --pool pool.json log.csv --likelihood conjugate --threshold 0.9
+
+With --json the output is exactly
+  {{"episodes": [{{"episode": 0, "belief": {{"a": 0.99, "b": 0.01}}, "identified": "a",
+                 "new_occupant": false, "score": 0.02}}]}}"""
+
+_FIT_POOL_EPILOG = f"""{_POOL_HELP}
+
+fit-pool needs the 'occupant' column: every valid observation of an occupant's episodes is
+pooled per activity (sample mean, population sd raised to a floor).
+
+Example:
+  bayes-home fit-pool log.csv -o pool.json --representation 12d"""
+
+
+class EpisodeIdentification(NamedTuple):
+    """Per episode (arrays over episodes): final ``belief`` (n_episodes, n_occupants), the
+    ``identified`` occupant index (highest final belief), ``new_occupant`` and its ``score``."""
+
+    belief: np.ndarray
+    identified: np.ndarray
+    new_occupant: np.ndarray
+    score: np.ndarray
+
+
+def identify_episodes(
+    pool: Pool,
+    episodes: EpisodeBatch,
+    *,
+    rule: str = "bayes",
+    likelihood: str = "plugin",
+    tau: float = TAU_TWO_OCCUPANTS,
+    threshold: float = BAYES_THRESHOLD,
+) -> EpisodeIdentification:
+    """Filter every episode against the pool and apply the new-occupant ``rule``.
+
+    ``jsd``: the episode's running-moment preferences against the pool (paper's Algorithm 1,
+    new if the smallest divergence exceeds ``tau``); ``bayes``: ``P(new | episode)`` from
+    Bayesian model comparison, new if above ``threshold``. ``likelihood`` is the filter's.
+    """
+    if rule not in RULES:
+        raise ValueError(f"rule={rule!r}: allowed {', '.join(RULES)}")
+    if not (math.isfinite(tau) and tau > 0):
+        raise ValueError(f"tau={tau!r}: must be a finite number > 0")
+    if not 0 < threshold < 1:
+        raise ValueError(f"threshold={threshold!r}: must lie strictly between 0 and 1")
+    config = FilterConfig(likelihood=likelihood)
+    params = filter_params(pool.preferences, config)
+
+    def one_episode(activity, temperature, humidity, valid):
+        state, _ = filter_episode(params, activity, temperature, humidity, valid, config)
+        if rule == "jsd":
+            episode_preferences = moments_to_preferences(state.moments, config.std_floor)
+            decision = jsd_rule(episode_preferences, state.moments.count, pool.preferences, tau)
+        else:
+            decision = bayes_rule(
+                activity,
+                temperature,
+                humidity,
+                valid,
+                pool.preferences,
+                config=config,
+                threshold=threshold,
+            )
+        return state.log_belief, decision.is_new, decision.score
+
+    log_belief, is_new, score = jax.jit(jax.vmap(one_episode))(*episodes)
+    belief = np.exp(np.asarray(log_belief, dtype=float))
+    return EpisodeIdentification(
+        belief=belief,
+        identified=belief.argmax(axis=1),
+        new_occupant=np.asarray(is_new, dtype=bool),
+        score=np.asarray(score, dtype=float),
+    )
+
+
+def _identification_document(pool: Pool, episode_ids, result: EpisodeIdentification) -> dict:
+    """The ``--json`` document."""
+    return {
+        "episodes": [
+            {
+                "episode": int(episode),
+                "belief": {
+                    name: float(p) for name, p in zip(pool.names, result.belief[i], strict=True)
+                },
+                "identified": pool.names[result.identified[i]],
+                "new_occupant": bool(result.new_occupant[i]),
+                "score": float(result.score[i]),
+            }
+            for i, episode in enumerate(episode_ids)
+        ]
+    }
+
+
+def _print_table(pool: Pool, episode_ids, labels, result: EpisodeIdentification, rule: str):
+    """Human-readable table, one line per episode, then the accuracy when labels are known."""
+    name_width = max(len(name) for name in pool.names)
+    belief_width = max(name_width, 6)
+    header = ["episode"]
+    if labels is not None:
+        header.append(f"{'logged':>{name_width}}")
+    header += [f"{'P(' + name + ')':>{belief_width + 3}}" for name in pool.names]
+    header += [f"{'identified':>{max(name_width, 10)}}", "new", f"{rule + ' score':>10}"]
+    print("  ".join(header))
+    for i, episode in enumerate(episode_ids):
+        row = [f"{int(episode):>7}"]
+        if labels is not None:
+            row.append(f"{labels[i]:>{name_width}}")
+        row += [f"{p:>{belief_width + 3}.4f}" for p in result.belief[i]]
+        row += [
+            f"{pool.names[result.identified[i]]:>{max(name_width, 10)}}",
+            "yes" if result.new_occupant[i] else " no",
+            f"{result.score[i]:>10.4g}",
+        ]
+        print("  ".join(row))
+    summary = f"{len(episode_ids)} episodes, {int(result.new_occupant.sum())} declared new"
+    if labels is not None:
+        identified = [pool.names[i] for i in result.identified]
+        known = [label in pool.names for label in labels]
+        if any(known):
+            correct = sum(
+                guess == label
+                for guess, label, ok in zip(identified, labels, known, strict=True)
+                if ok
+            )
+            summary += f"; identified correctly {correct}/{sum(known)} of the pool's occupants"
+    print(summary)
+
+
+def run_identify(args: argparse.Namespace) -> int:
+    """``identify``: print each episode's final belief, identity and new-occupant decision."""
+    pool = load_pool(args.pool)
+    log = read_step_log(args.log)
+    episodes, episode_ids, labels = step_log_to_episodes(log)
+    result = identify_episodes(
+        pool,
+        episodes,
+        rule=args.rule,
+        likelihood=args.likelihood,
+        tau=args.tau,
+        threshold=args.threshold,
+    )
+    if args.json:
+        print(json.dumps(_identification_document(pool, episode_ids, result)))
+        return 0
+    if log.skipped_rows:
+        print(f"skipped {log.skipped_rows} row(s) with a missing temperature or humidity")
+    _print_table(pool, episode_ids, labels, result, args.rule)
+    return 0
+
+
+def fit_pool(episodes: EpisodeBatch, labels: tuple[str, ...], representation: str = "12d") -> Pool:
+    """The pool of the labelled episodes' occupants (names sorted), 12d or 4d."""
+    if representation not in REPRESENTATIONS:
+        raise ValueError(
+            f"representation={representation!r}: allowed {', '.join(REPRESENTATIONS)}"
+        )
+    names = tuple(sorted(set(labels)))
+    indices = np.array([names.index(label) for label in labels], dtype=np.int32)
+    preferences = fit_preferences(
+        episodes, indices, len(names), n_activities=REPRESENTATIONS[representation]
+    )
+    return Pool(names=names, preferences=preferences)
+
+
+def run_fit_pool(args: argparse.Namespace) -> int:
+    """``fit-pool``: estimate the pool from a log labelled by occupant and write it."""
+    log = read_step_log(args.log)
+    if log.occupant is None:
+        raise ValueError(
+            f"{args.log}: no 'occupant' column; fit-pool needs logs labelled by occupant "
+            f"(columns found: {', '.join(log.columns)})"
+        )
+    episodes, _, labels = step_log_to_episodes(log)
+    pool = fit_pool(episodes, labels, args.representation)
+    save_pool(pool, args.output)
+    mean = np.asarray(pool.preferences.mean)
+    std = np.asarray(pool.preferences.std)
+    print(f"wrote {args.output}: {len(pool.names)} occupants, {args.representation}")
+    for i, name in enumerate(pool.names):
+        cells = ", ".join(
+            f"T {mean[i, k, 0]:.2f}±{std[i, k, 0]:.2f} H {mean[i, k, 1]:.1f}±{std[i, k, 1]:.1f}"
+            for k in range(mean.shape[1])
+        )
+        print(f"  {name}: {cells}")
+    return 0
+
+
+def add_parser(subparsers) -> None:
+    """Register the ``identify`` and ``fit-pool`` subcommands."""
+    formatter = argparse.RawDescriptionHelpFormatter
+    identify = subparsers.add_parser(
+        "identify",
+        help="who was home in each episode of a step log, given a pool of known occupants",
+        description=(
+            "For every episode of the log: the final belief over the pool's occupants (the "
+            "online Bayesian filter), the identified occupant (highest final belief) and whether "
+            "the episode looks like a new occupant, with the rule's score."
+        ),
+        epilog=_IDENTIFY_EPILOG,
+        formatter_class=formatter,
+    )
+    identify.add_argument("log", metavar="LOG.csv", help="step log to identify")
+    identify.add_argument(
+        "--pool", required=True, metavar="POOL.json", help="known occupants (see below)"
+    )
+    identify.add_argument(
+        "--rule",
+        choices=RULES,
+        default="bayes",
+        help="new-occupant rule: Bayesian model comparison (bayes, default) or the paper's "
+        "Jensen-Shannon threshold (jsd)",
+    )
+    identify.add_argument(
+        "--likelihood",
+        choices=LIKELIHOODS,
+        default="plugin",
+        help="filter likelihood: pool entries as true Gaussians (plugin, the paper's, default) "
+        "or integrated out with a Normal-Inverse-Gamma posterior (conjugate)",
+    )
+    identify.add_argument(
+        "--tau",
+        type=float,
+        default=TAU_TWO_OCCUPANTS,
+        help=f"jsd rule: new if the smallest divergence exceeds tau (default {TAU_TWO_OCCUPANTS},"
+        " the paper's for 2 occupants; 0.20 for more)",
+    )
+    identify.add_argument(
+        "--threshold",
+        type=float,
+        default=BAYES_THRESHOLD,
+        help=f"bayes rule: new if P(new | episode) exceeds this (default {BAYES_THRESHOLD})",
+    )
+    identify.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    identify.set_defaults(run=run_identify)
+
+    fit = subparsers.add_parser(
+        "fit-pool",
+        help="estimate a pool of occupants' preferences from a step log labelled by occupant",
+        description="Estimate each logged occupant's temperature/humidity preferences and "
+        "write them as a pool file for 'bayes-home identify'.",
+        epilog=_FIT_POOL_EPILOG,
+        formatter_class=formatter,
+    )
+    fit.add_argument("log", metavar="LOG.csv", help="step log with an 'occupant' column")
+    fit.add_argument(
+        "-o", "--output", required=True, metavar="POOL.json", help="pool file to write"
+    )
+    fit.add_argument(
+        "--representation",
+        choices=tuple(REPRESENTATIONS),
+        default="12d",
+        help="12d: one preference per activity (default); 4d: one for the whole episode",
+    )
+    fit.set_defaults(run=run_fit_pool)

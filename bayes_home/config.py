@@ -1,0 +1,251 @@
+"""Frozen, validated configurations of the home, its occupants and their training.
+
+Every constant taken from the paper or the authors' code is named here with its source. Configs
+are plain frozen dataclasses: build them in Python or load them from TOML with ``load_config``.
+Validation happens at construction; messages name the field, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+# SPEC §3: metabolic rate (met) of activities 0, 1, 2 for the paper's occupants (Experiment A).
+PAPER_OCCUPANT_MET: dict[str, tuple[float, float, float]] = {
+    "a": (1.00, 1.20, 1.40),
+    "b": (1.15, 1.25, 1.45),
+    "c": (1.15, 1.22, 1.35),
+    "d": (1.15, 1.25, 1.40),
+    "e": (1.05, 1.30, 1.45),
+}
+N_ACTIVITIES = 3  # SPEC §3: every occupant does three activities per episode.
+ACTIVITY_LENGTH = 40  # SPEC §3: progress counter t_k = 0 … 39 (authors' code).
+BAND_PAPER = (0.25, 0.50)  # SPEC §2: the paper's comfort bands d_0.25 (default) and d_0.50.
+
+
+def _fail(owner: str, name: str, value: Any, allowed: str) -> None:
+    raise ValueError(f"{owner}.{name} = {value!r} is not allowed: {allowed}")
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    """The temperature (°C) and humidity (%RH) grid of the home and its reset point (SPEC §1)."""
+
+    temperature_min: float = 15.0  # SPEC §1 [choice]: 15 levels make the POSHS count 10,125.
+    temperature_max: float = 29.0
+    temperature_step: float = 1.0  # SPEC §1: incT / decT change T by 1 °C.
+    humidity_min: float = 30.0
+    humidity_max: float = 70.0
+    humidity_step: float = 5.0  # SPEC §1: incH / decH change H by 5 %RH.
+    reset_temperature: float = 18.0  # SPEC §1: the authors' code resets to 18 °C, 50 %RH.
+    reset_humidity: float = 50.0
+    random_reset: bool = False  # SPEC §1 [choice]: start each episode at a random grid point.
+
+    def __post_init__(self) -> None:
+        for prefix, unit in (("temperature", "°C"), ("humidity", "%RH")):
+            low, high = getattr(self, f"{prefix}_min"), getattr(self, f"{prefix}_max")
+            step = getattr(self, f"{prefix}_step")
+            if not step > 0:
+                _fail("grid", f"{prefix}_step", step, f"a positive step in {unit}")
+            if not high > low:
+                _fail("grid", f"{prefix}_max", high, f"greater than {prefix}_min = {low} {unit}")
+            levels = (high - low) / step
+            if abs(levels - round(levels)) > 1e-9:
+                _fail("grid", f"{prefix}_max", high, f"{prefix}_min plus a whole number of steps")
+            reset = getattr(self, f"reset_{prefix}")
+            position = (reset - low) / step
+            if not (low <= reset <= high) or abs(position - round(position)) > 1e-9:
+                _fail(
+                    "grid",
+                    f"reset_{prefix}",
+                    reset,
+                    f"a point of the grid {low}, {low + step}, …, {high} {unit}",
+                )
+
+    @property
+    def n_temperatures(self) -> int:
+        return int(round((self.temperature_max - self.temperature_min) / self.temperature_step)) + 1
+
+    @property
+    def n_humidities(self) -> int:
+        return int(round((self.humidity_max - self.humidity_min) / self.humidity_step)) + 1
+
+    @property
+    def temperatures(self) -> np.ndarray:
+        """Grid temperatures in °C, shape (n_temperatures,)."""
+        return self.temperature_min + self.temperature_step * np.arange(self.n_temperatures)
+
+    @property
+    def humidities(self) -> np.ndarray:
+        """Grid humidities in %RH, shape (n_humidities,)."""
+        return self.humidity_min + self.humidity_step * np.arange(self.n_humidities)
+
+    @property
+    def reset_index(self) -> tuple[int, int]:
+        """Grid indices (temperature, humidity) of the reset point."""
+        return (
+            int(round((self.reset_temperature - self.temperature_min) / self.temperature_step)),
+            int(round((self.reset_humidity - self.humidity_min) / self.humidity_step)),
+        )
+
+
+@dataclass(frozen=True)
+class OccupantSpec:
+    """One occupant: a name, the met of each activity, clothing (clo) and comfort band d (PMV)."""
+
+    name: str
+    met: tuple[float, float, float]
+    clothing: float = 0.5  # SPEC §2: clo = 0.5 in the authors' code.
+    band: float = 0.25  # SPEC §2: d_0.25, the paper's default comfort band.
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.strip():
+            _fail("occupant", "name", self.name, "a non-empty string")
+        owner = f"occupant {self.name!r}"
+        met = tuple(float(m) for m in self.met)
+        object.__setattr__(self, "met", met)
+        if len(met) != N_ACTIVITIES:
+            _fail(owner, "met", self.met, f"exactly {N_ACTIVITIES} values, one per activity")
+        for value in met:
+            if not (math.isfinite(value) and value > 0):
+                _fail(owner, "met", self.met, "positive metabolic rates in met (e.g. 1.0–1.5)")
+        if not (math.isfinite(self.clothing) and self.clothing >= 0):
+            _fail(owner, "clothing", self.clothing, "a non-negative insulation in clo")
+        if not (math.isfinite(self.band) and self.band > 0):
+            _fail(owner, "band", self.band, "a positive PMV half-width such as 0.25 or 0.5")
+
+    @classmethod
+    def paper(cls, name: str, band: float = 0.25) -> OccupantSpec:
+        """The paper's occupant H_a … H_e by letter (SPEC §3)."""
+        if name not in PAPER_OCCUPANT_MET:
+            known = ", ".join(PAPER_OCCUPANT_MET)
+            raise ValueError(f"unknown occupant {name!r}: the paper's occupants are {known}")
+        return cls(name=name, met=PAPER_OCCUPANT_MET[name], band=band)
+
+
+@dataclass(frozen=True)
+class HomeConfig:
+    """The home: grid, thermal environment constants, episode timer and how an SHS acts."""
+
+    grid: GridConfig = field(default_factory=GridConfig)
+    mean_radiant_temperature: float = 25.0  # SPEC §2: tr = 25 °C (authors' code).
+    air_speed: float = 0.0  # SPEC §2: vr = 0.0 m/s (authors' code).
+    external_work: float = 0.0  # SPEC §2: wme = 0 met.
+    max_steps: int = 140  # SPEC §1: the episode timer, in occupant primitive actions.
+    shs_applied: bool = True  # SPEC §4 [choice]: False = shadow mode (scored, not applied).
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
+            _fail("home", "max_steps", self.max_steps, "a whole number of steps ≥ 1")
+        if not (math.isfinite(self.air_speed) and self.air_speed >= 0):
+            _fail("home", "air_speed", self.air_speed, "a non-negative speed in m/s")
+        if not math.isfinite(self.mean_radiant_temperature):
+            _fail("home", "mean_radiant_temperature", self.mean_radiant_temperature, "finite °C")
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """Tabular hierarchical Q-learning of an occupant alone in the home (SPEC §3)."""
+
+    episodes: int = 350  # SPEC §3: occupants train alone for 350 episodes (paper).
+    learning_rate: float = 0.3  # SPEC §3: α_0 = 0.3 (authors' code).
+    # SPEC §3 gives α_x = α_0·exp(−6x/N); tuned [choice] to exp(−2x/N): with −6 the activity
+    # level stops learning before its comfort values settle (README, "Occupant training").
+    learning_rate_decay: float = 2.0
+    exploration_decay: float = 5.5  # SPEC §3: ε_x = max(ε_min, exp(−5.5x/(N − 30))).
+    exploration_offset: int = 30  # SPEC §3: the "N − 30" of the ε schedule.
+    exploration_min: float = 0.001  # SPEC §3: ε never below 0.001 while training.
+    discount_activity: float = 0.95  # SPEC §3: γ of the activity level.
+    # [choice] The activity level discounts progress: a setTH primitive, which makes none, is
+    # discounted by this (1.0 = not at all). With γ_activity per primitive the occupant would
+    # rather stay uncomfortable than delay its positive rewards (see the README).
+    discount_activity_setting: float = 1.0
+    discount_root: float = 0.9  # SPEC §3: γ of the root.
+    discount_setting: float = 0.9  # SPEC §3: γ of the TH-setting option.
+    setting_effort: float = 1.0  # SPEC §3: each TH primitive costs the occupant 1.
+    # SPEC §3 [choice]: weight of the authors' PMV-improvement shaping of the TH option; on (1.0)
+    # it lets the option learn which way is comfortable in the paper's 350 episodes.
+    setting_shaping: float = 1.0
+    optimistic_start: bool = True  # [choice] see bayes_home.home.initial_tables.
+    backward_replay: bool = True  # [choice] replay each episode backwards once it ends.
+    chunk_episodes: int = 25  # Episodes per compiled chunk (the progress bar ticks per chunk).
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.episodes, int) and self.episodes >= 1):
+            _fail("training", "episodes", self.episodes, "a whole number of episodes ≥ 1")
+        if not (isinstance(self.exploration_offset, int) and 0 <= self.exploration_offset):
+            _fail("training", "exploration_offset", self.exploration_offset, "an integer ≥ 0")
+        if not 0 < self.learning_rate <= 1:
+            _fail("training", "learning_rate", self.learning_rate, "a value in (0, 1]")
+        for name in ("discount_activity", "discount_root", "discount_setting"):
+            value = getattr(self, name)
+            if not 0 <= value < 1:
+                _fail("training", name, value, "a discount in [0, 1)")
+        if not 0 <= self.discount_activity_setting <= 1:
+            _fail(
+                "training", "discount_activity_setting", self.discount_activity_setting, "[0, 1]"
+            )
+        if not 0 <= self.exploration_min <= 1:
+            _fail("training", "exploration_min", self.exploration_min, "a probability in [0, 1]")
+        if not (isinstance(self.chunk_episodes, int) and self.chunk_episodes >= 1):
+            _fail("training", "chunk_episodes", self.chunk_episodes, "a whole number ≥ 1")
+
+
+def _build(cls: type, values: dict[str, Any], owner: str) -> Any:
+    """Instantiate a config dataclass from a TOML table, rejecting unknown keys by name."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise ValueError(f"{owner}: unknown key(s) {unknown}; allowed: {sorted(names)}")
+    return cls(**values)
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Everything a simulation run needs: the home, the occupants, their training."""
+
+    home: HomeConfig = field(default_factory=HomeConfig)
+    occupants: tuple[OccupantSpec, ...] = (OccupantSpec.paper("a"), OccupantSpec.paper("b"))
+    training: TrainingConfig = field(default_factory=TrainingConfig)
+
+    def __post_init__(self) -> None:
+        if len(self.occupants) == 0:
+            _fail("simulation", "occupants", self.occupants, "at least one occupant")
+        names = [o.name for o in self.occupants]
+        if len(set(names)) != len(names):
+            _fail("simulation", "occupants", names, "distinct occupant names")
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON/TOML-ready dictionary of the resolved configuration."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> SimulationConfig:
+        values = dict(values)
+        unknown = sorted(set(values) - {"home", "occupants", "training"})
+        if unknown:
+            raise ValueError(f"config: unknown section(s) {unknown}")
+        home = dict(values.get("home", {}))
+        grid = _build(GridConfig, home.pop("grid", {}), "home.grid")
+        occupants = tuple(
+            OccupantSpec.paper(o) if isinstance(o, str) else _build(OccupantSpec, o, "occupants")
+            for o in values.get("occupants", ("a", "b"))
+        )
+        return cls(
+            home=_build(HomeConfig, {**home, "grid": grid}, "home"),
+            occupants=occupants,
+            training=_build(TrainingConfig, values.get("training", {}), "training"),
+        )
+
+
+def load_config(path: str | Path) -> SimulationConfig:
+    """Read a SimulationConfig from a TOML file (sections [home], [home.grid], [training],
+    and [[occupants]] tables or a list of paper letters)."""
+    with open(path, "rb") as handle:
+        return SimulationConfig.from_dict(tomllib.load(handle))

@@ -1,0 +1,230 @@
+"""Hierarchical Q-learning occupants: training alone in the home, frozen rollouts, storage.
+
+Training follows SPEC §3: ``lax.scan`` over episodes (and over the steps of each), ``vmap`` over
+occupants, with the authors' decaying schedules α_x = α_0·exp(−6x/N) and
+ε_x = max(ε_min, exp(−5.5x/(N − 30))). Episodes run in compiled chunks so that a progress bar can
+tick between them. A trained set of occupants is frozen (greedy) and saved with the config that
+made it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bayes_home.config import HomeConfig, OccupantSpec, SimulationConfig, TrainingConfig
+from bayes_home.home import SHS_NONE, HomeParams, OccupantTables, StepRecord, home_params, make_home
+
+__all__ = [
+    "EpisodeMetrics",
+    "TrainedOccupants",
+    "episode_metrics",
+    "load_occupants",
+    "make_rollout",
+    "save_occupants",
+    "schedule",
+    "train_occupants",
+]
+
+
+class EpisodeMetrics(NamedTuple):
+    """Per-episode metrics (SPEC §3): total occupant reward, TH-setting steps, episode length."""
+
+    reward: jax.Array
+    th_steps: jax.Array
+    length: jax.Array
+
+
+class TrainedOccupants(NamedTuple):
+    """Frozen occupants with the config and seed that made them, and their training curves."""
+
+    config: SimulationConfig
+    seed: int
+    tables: OccupantTables  # leading axis: occupant (in config.occupants order)
+    training_metrics: EpisodeMetrics  # (n_occupants, episodes)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(spec.name for spec in self.config.occupants)
+
+    def params(self) -> HomeParams:
+        return home_params(self.config.occupants, self.config.home, self.tables)
+
+
+def schedule(training: TrainingConfig, episode) -> tuple[jax.Array, jax.Array]:
+    """Learning rate α and exploration ε at episode x (0-based) of N (SPEC §3).
+
+    For N ≤ 30 the ε denominator N − 30 would not be positive; it is clamped to 1 episode.
+    """
+    x = jnp.asarray(episode, jnp.float32)
+    n = training.episodes
+    alpha = training.learning_rate * jnp.exp(-training.learning_rate_decay * x / n)
+    horizon = max(n - training.exploration_offset, 1)
+    epsilon = jnp.maximum(training.exploration_min, jnp.exp(-training.exploration_decay * x / horizon))
+    return alpha, epsilon
+
+
+def episode_metrics(records: StepRecord) -> EpisodeMetrics:
+    """Metrics of episodes from their step records (step axis last)."""
+    th_step = records.active & ~records.valid
+    return EpisodeMetrics(
+        reward=records.reward.sum(-1),
+        th_steps=th_step.sum(-1),
+        length=records.active.sum(-1),
+    )
+
+
+def _single_occupant_tables(tables: OccupantTables) -> OccupantTables:
+    return jax.tree.map(lambda table: table[None], tables)
+
+
+def _make_train_chunk(config: SimulationConfig) -> Callable:
+    """A jitted function training every occupant for one chunk of episodes, vmapped over occupants."""
+    home, training = config.home, config.training
+    env = make_home(home, training)
+
+    def train_one(key, tables, params, first_episode):
+        """One occupant (tables with occupant axis 1) for chunk_episodes episodes."""
+
+        def run_episode(tables, inputs):
+            key, episode = inputs
+            alpha, epsilon = schedule(training, episode)
+            key_reset, key_steps = jax.random.split(key)
+            local = params._replace(tables=tables)
+            _, state = env.reset(key_reset, local, 0, epsilon)
+
+            def run_step(carry, key_step):
+                state, tables = carry
+                state, tables, record, experience = env.transition(
+                    key_step, state, SHS_NONE, params._replace(tables=tables), epsilon, alpha, True
+                )
+                return (state, tables), (record, experience)
+
+            (_, tables), (records, experiences) = jax.lax.scan(
+                run_step, (state, tables), jax.random.split(key_steps, home.max_steps)
+            )
+            if training.backward_replay:
+                # [choice] Replay the episode last step first: penalties reach the start of an
+                # activity in one episode instead of one step per visit.
+                tables, _ = jax.lax.scan(
+                    lambda tables, e: (env.learn(tables, e, params.pmv, alpha), None),
+                    tables,
+                    experiences,
+                    reverse=True,
+                )
+            return tables, episode_metrics(records)
+
+        episodes = first_episode + jnp.arange(training.chunk_episodes)
+        keys = jax.random.split(key, training.chunk_episodes)
+        return jax.lax.scan(run_episode, tables, (keys, episodes))
+
+    def train_chunk(keys, tables, params, first_episode):
+        single = jax.vmap(
+            lambda key, tables, pmv, penalty: train_one(
+                key,
+                _single_occupant_tables(tables),
+                params._replace(pmv=pmv[None], penalty=penalty[None]),
+                first_episode,
+            ),
+        )
+        new_tables, metrics = single(keys, tables, params.pmv, params.penalty)
+        return jax.tree.map(lambda table: table[:, 0], new_tables), metrics
+
+    return jax.jit(train_chunk)
+
+
+def train_occupants(
+    seed: int, config: SimulationConfig, progress: Callable[[int], None] | None = None
+) -> TrainedOccupants:
+    """Train every occupant of ``config`` alone in the home (vmapped over occupants).
+
+    ``progress`` is called with the number of episodes finished after each compiled chunk.
+    Episodes beyond the last whole chunk are run as one more chunk and their metrics cut off.
+    """
+    training = config.training
+    params = home_params(config.occupants, config.home, training=training)
+    n = len(config.occupants)
+    chunk = _make_train_chunk(config)
+    tables = params.tables
+    keys = jax.random.split(jax.random.key(seed), n)
+    metrics, done = [], 0
+    while done < training.episodes:
+        keys, chunk_keys = jax.vmap(lambda k: tuple(jax.random.split(k)))(keys)
+        tables, chunk_metrics = chunk(chunk_keys, tables, params, done)
+        metrics.append(chunk_metrics)
+        done += training.chunk_episodes
+        if progress is not None:
+            progress(min(done, training.episodes))
+    curves = jax.tree.map(
+        lambda *parts: jnp.concatenate(parts, axis=1)[:, : training.episodes], *metrics
+    )
+    return TrainedOccupants(config=config, seed=seed, tables=tables, training_metrics=curves)
+
+
+def make_rollout(home: HomeConfig, training: TrainingConfig | None = None) -> Callable:
+    """``rollout(key, params, occupant) -> StepRecord`` of one frozen episode without an SHS.
+
+    Records have a step axis of length ``home.max_steps``; vmap over keys and occupants to run
+    many homes at once.
+    """
+    env = make_home(home, training)
+
+    def rollout(key, params: HomeParams, occupant):
+        key_reset, key_steps = jax.random.split(key)
+        obs, state = env.reset(key_reset, params, occupant)
+
+        def run_step(state, key_step):
+            _, state, _, _, record = env.step(key_step, state, SHS_NONE, params)
+            return state, record
+
+        _, records = jax.lax.scan(run_step, state, jax.random.split(key_steps, home.max_steps))
+        return records
+
+    return rollout
+
+
+def _atomic_write(path: Path, write: Callable) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            write(stream)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def save_occupants(path: str | Path, trained: TrainedOccupants) -> None:
+    """Save trained occupants (Q-tables, training curves, config, seed) as one .npz file."""
+    arrays = {f"tables_{name}": np.asarray(v) for name, v in trained.tables._asdict().items()}
+    arrays |= {f"metrics_{n}": np.asarray(v) for n, v in trained.training_metrics._asdict().items()}
+    meta = json.dumps({"config": trained.config.to_dict(), "seed": trained.seed})
+    _atomic_write(Path(path), lambda stream: np.savez_compressed(stream, meta=meta, **arrays))
+
+
+def load_occupants(path: str | Path, expected: SimulationConfig | None = None) -> TrainedOccupants:
+    """Load occupants saved by ``save_occupants``; with ``expected``, refuse a different config."""
+    with np.load(path) as data:
+        meta = json.loads(str(data["meta"]))
+        config = SimulationConfig.from_dict(meta["config"])
+        tables = OccupantTables(
+            **{name: jnp.asarray(data[f"tables_{name}"]) for name in OccupantTables._fields}
+        )
+        metrics = EpisodeMetrics(
+            **{name: jnp.asarray(data[f"metrics_{name}"]) for name in EpisodeMetrics._fields}
+        )
+    if expected is not None and expected != config:
+        raise ValueError(
+            f"{path}: these occupants were trained with another configuration; "
+            "train them again or pass the file that matches"
+        )
+    return TrainedOccupants(config=config, seed=int(meta["seed"]), tables=tables, training_metrics=metrics)

@@ -1,0 +1,408 @@
+"""The step log: one CSV row per environment step, written by simulations, read by inference tools.
+
+Columns, in this order:
+
+| column            | type  | meaning                                                              |
+|-------------------|-------|----------------------------------------------------------------------|
+| `episode`         | int   | episode index, 0-based                                               |
+| `step`            | int   | step within the episode, 0-based                                     |
+| `occupant`        | str   | name of the occupant present (ground truth; an SHS never sees it)    |
+| `activity`        | int   | the occupant's current activity: 0, 1 or 2                           |
+| `temperature`     | float | air temperature, °C                                                  |
+| `humidity`        | float | relative humidity, %RH                                               |
+| `occupant_action` | str   | `continue`, `leave`, `incT`, `decT`, `incH` or `decH`                |
+| `shs_action`      | str   | `incT`, `decT`, `incH`, `decH` or `none`                             |
+| `valid`           | 0 / 1 | 1 when the occupant executes `continue` or `leave` (not changing TH) |
+| `reward`          | float | the occupant's reward that step                                      |
+
+Writing (:func:`write_step_log`) requires every column. Reading (:func:`read_step_log`) for
+inference requires only ``episode, activity, temperature, humidity``: ``valid`` is honoured when
+present (rows with ``valid = 0`` are not observations of the preference), ``occupant`` is kept when
+present (``fit-pool`` needs it), and a row whose temperature or humidity is empty or NaN (a missed
+sensor reading) is skipped and counted, never fatal. :func:`step_log_to_episodes` turns the rows
+into the padded :class:`models.preferences.EpisodeBatch` the filter and the models consume.
+"""
+
+import csv
+import math
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from models import EpisodeBatch, episode_batch
+
+__all__ = [
+    "N_ACTIVITIES",
+    "OCCUPANT_ACTIONS",
+    "REQUIRED_COLUMNS",
+    "SHS_ACTIONS",
+    "STEP_LOG_COLUMNS",
+    "StepLog",
+    "read_step_log",
+    "step_log_to_episodes",
+    "write_step_log",
+]
+
+STEP_LOG_COLUMNS = (
+    "episode",
+    "step",
+    "occupant",
+    "activity",
+    "temperature",
+    "humidity",
+    "occupant_action",
+    "shs_action",
+    "valid",
+    "reward",
+)
+REQUIRED_COLUMNS = ("episode", "activity", "temperature", "humidity")
+# Primitive actions of the occupant and of the SHS (SPEC §1, §3); index = action code.
+OCCUPANT_ACTIONS = ("continue", "leave", "incT", "decT", "incH", "decH")
+SHS_ACTIONS = ("incT", "decT", "incH", "decH", "none")
+# Occupant actions whose step is a valid preference observation (SPEC §4).
+_VALID_OCCUPANT_ACTIONS = frozenset({"continue", "leave"})
+N_ACTIVITIES = 3  # three activities per episode (SPEC §3)
+
+
+@dataclass(frozen=True)
+class StepLog:
+    """The usable rows of a step log, as NumPy arrays of equal length (one entry per row kept).
+
+    Optional columns absent from the file are ``None``. ``valid`` is all True when the file has no
+    ``valid`` column. ``episodes_seen`` lists every episode id of the file, including episodes
+    whose rows were all skipped, so that an episode left without observations can be reported.
+    """
+
+    episode: np.ndarray
+    activity: np.ndarray
+    temperature: np.ndarray
+    humidity: np.ndarray
+    valid: np.ndarray
+    step: np.ndarray | None
+    occupant: np.ndarray | None
+    occupant_action: np.ndarray | None
+    shs_action: np.ndarray | None
+    reward: np.ndarray | None
+    columns: tuple[str, ...]
+    episodes_seen: np.ndarray
+    skipped_rows: int
+
+    @property
+    def n_rows(self) -> int:
+        """Number of rows kept (rows with both readings)."""
+        return int(self.episode.shape[0])
+
+
+# ----------------------------------------------------------------------------------------------
+# Writing
+
+
+def _as_action_names(values, names: tuple[str, ...], column: str) -> list[str]:
+    """Action codes (ints) or names -> names, validated against ``names``."""
+    result = []
+    for row, value in enumerate(values):
+        if isinstance(value, str):
+            if value not in names:
+                raise ValueError(
+                    f"{column}: row {row} has action {value!r}; allowed names are "
+                    f"{', '.join(names)} (or codes 0..{len(names) - 1})"
+                )
+            result.append(value)
+            continue
+        code = int(value)
+        if code != value or not 0 <= code < len(names):
+            raise ValueError(
+                f"{column}: row {row} has action code {value!r}; allowed codes are "
+                f"0..{len(names) - 1} ({', '.join(names)})"
+            )
+        result.append(names[code])
+    return result
+
+
+def _as_integers(values, column: str, low: int, high: int | None = None) -> np.ndarray:
+    """Integer column within [low, high] (high None = unbounded), with a message naming the row."""
+    array = np.asarray(values)
+    if array.dtype.kind not in "iub" and not (
+        array.dtype.kind == "f" and np.all(np.isfinite(array)) and np.all(array == np.round(array))
+    ):
+        raise ValueError(f"{column}: must hold integers, got values of type {array.dtype}")
+    array = array.astype(np.int64)
+    outside = (array < low) | (array > high if high is not None else False)
+    if np.any(outside):
+        row = int(np.flatnonzero(outside)[0])
+        allowed = f"{low}..{high}" if high is not None else f">= {low}"
+        raise ValueError(f"{column}: row {row} has value {array[row]}; allowed {allowed}")
+    return array
+
+
+def _format_number(value: float) -> str:
+    """A float as CSV text; a missing reading (NaN) as an empty field."""
+    return "" if math.isnan(value) else f"{value:.10g}"
+
+
+def write_step_log(path: str | os.PathLike, columns: Mapping[str, Sequence]) -> None:
+    """Write a step log CSV atomically (temp file in the same folder, then ``os.replace``).
+
+    ``columns`` maps every name of :data:`STEP_LOG_COLUMNS` to a sequence of equal length;
+    actions may be given as codes (index into :data:`OCCUPANT_ACTIONS` / :data:`SHS_ACTIONS`) or
+    names and are written as names. Temperature/humidity NaN (a missed reading) is written as an
+    empty field. Raises ValueError naming the column and the offending value.
+    """
+    missing = [name for name in STEP_LOG_COLUMNS if name not in columns]
+    if missing:
+        raise ValueError(
+            f"columns: missing {', '.join(missing)}; a step log needs {', '.join(STEP_LOG_COLUMNS)}"
+        )
+    unknown = sorted(set(columns) - set(STEP_LOG_COLUMNS))
+    if unknown:
+        raise ValueError(
+            f"columns: unknown {', '.join(unknown)}; allowed are {', '.join(STEP_LOG_COLUMNS)}"
+        )
+    lengths = {name: len(columns[name]) for name in STEP_LOG_COLUMNS}
+    if len(set(lengths.values())) > 1:
+        raise ValueError(f"columns: lengths differ: {lengths}; every column needs one entry a row")
+
+    episode = _as_integers(columns["episode"], "episode", 0)
+    step = _as_integers(columns["step"], "step", 0)
+    activity = _as_integers(columns["activity"], "activity", 0, N_ACTIVITIES - 1)
+    valid = _as_integers(columns["valid"], "valid", 0, 1)
+    occupant = [str(name) for name in columns["occupant"]]
+    empty_names = [row for row, name in enumerate(occupant) if not name]
+    if empty_names:
+        raise ValueError(f"occupant: row {empty_names[0]} has an empty name")
+    occupant_action = _as_action_names(
+        columns["occupant_action"], OCCUPANT_ACTIONS, "occupant_action"
+    )
+    shs_action = _as_action_names(columns["shs_action"], SHS_ACTIONS, "shs_action")
+    expected_valid = np.array([action in _VALID_OCCUPANT_ACTIONS for action in occupant_action])
+    mismatch = np.flatnonzero(expected_valid != valid.astype(bool))
+    if mismatch.size:
+        row = int(mismatch[0])
+        raise ValueError(
+            f"valid: row {row} has valid={valid[row]} with occupant_action "
+            f"{occupant_action[row]!r}; valid must be 1 exactly for continue/leave"
+        )
+    numbers = {}
+    for name in ("temperature", "humidity", "reward"):
+        numbers[name] = np.asarray(columns[name], dtype=np.float64)
+    if not np.all(np.isfinite(numbers["reward"])):
+        row = int(np.flatnonzero(~np.isfinite(numbers["reward"]))[0])
+        raise ValueError(f"reward: row {row} is {numbers['reward'][row]}; must be finite")
+
+    rows = zip(
+        episode,
+        step,
+        occupant,
+        activity,
+        numbers["temperature"],
+        numbers["humidity"],
+        occupant_action,
+        shs_action,
+        valid,
+        numbers["reward"],
+        strict=True,
+    )
+    path = Path(path)
+    handle = tempfile.NamedTemporaryFile(
+        "w", newline="", dir=path.parent, prefix=f".{path.name}.", suffix=".tmp", delete=False
+    )
+    try:
+        with handle:
+            writer = csv.writer(handle)
+            writer.writerow(STEP_LOG_COLUMNS)
+            for e, s, name, k, t, h, a_occ, a_shs, v, r in rows:
+                writer.writerow(
+                    [e, s, name, k, _format_number(t), _format_number(h), a_occ, a_shs, v]
+                    + [_format_number(r)]
+                )
+        os.replace(handle.name, path)
+    except BaseException:
+        Path(handle.name).unlink(missing_ok=True)
+        raise
+
+
+# ----------------------------------------------------------------------------------------------
+# Reading
+
+
+def _parse_int(text: str, column: str, line: int) -> int:
+    try:
+        return int(text)
+    except (TypeError, ValueError):
+        raise ValueError(f"{column}: line {line} has {text!r}; expected an integer") from None
+
+
+def _parse_reading(text: str | None, column: str, line: int) -> float:
+    """A sensor reading; empty or NaN text is a missed reading (NaN)."""
+    if text is None or not text.strip():
+        return math.nan
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{column}: line {line} has {text!r}; expected a number") from None
+
+
+def _parse_action(text: str, names: tuple[str, ...], column: str, line: int) -> int:
+    """An action name (or its code as digits) -> code."""
+    text = (text or "").strip()
+    if text in names:
+        return names.index(text)
+    if text.isdigit() and int(text) < len(names):
+        return int(text)
+    raise ValueError(f"{column}: line {line} has {text!r}; allowed are {', '.join(names)}")
+
+
+def read_step_log(path: str | os.PathLike) -> StepLog:
+    """Read a step log CSV (see the module docstring for the columns).
+
+    Raises FileNotFoundError if the file does not exist and ValueError for a missing required
+    column (listing the columns found) or a malformed value (naming the line, the column and the
+    value). Rows with an empty/NaN temperature or humidity are skipped and counted.
+    """
+    path = Path(path)
+    with path.open(newline="") as handle:
+        reader = csv.DictReader(handle)
+        header = tuple(name.strip() for name in (reader.fieldnames or ()))
+        reader.fieldnames = list(header)
+        missing = [name for name in REQUIRED_COLUMNS if name not in header]
+        if missing:
+            found = ", ".join(header) if header else "none (empty file)"
+            raise ValueError(
+                f"{path.name}: missing column(s) {', '.join(missing)}; "
+                f"required are {', '.join(REQUIRED_COLUMNS)}; found: {found}"
+            )
+        present = tuple(name for name in STEP_LOG_COLUMNS if name in header)
+        kept: dict[str, list] = {name: [] for name in present}
+        episodes_seen: set[int] = set()
+        skipped = 0
+        for line, row in enumerate(reader, start=2):  # line 1 is the header
+            episode = _parse_int(row["episode"], "episode", line)
+            if episode < 0:
+                raise ValueError(f"episode: line {line} has {episode}; allowed >= 0")
+            activity = _parse_int(row["activity"], "activity", line)
+            if not 0 <= activity < N_ACTIVITIES:
+                raise ValueError(
+                    f"activity: line {line} has {activity}; allowed are 0..{N_ACTIVITIES - 1}"
+                )
+            episodes_seen.add(episode)
+            temperature = _parse_reading(row["temperature"], "temperature", line)
+            humidity = _parse_reading(row["humidity"], "humidity", line)
+            if math.isnan(temperature) or math.isnan(humidity):
+                skipped += 1
+                continue
+            if not (math.isfinite(temperature) and math.isfinite(humidity)):
+                raise ValueError(
+                    f"line {line}: temperature {temperature} / humidity {humidity} must be finite"
+                )
+            values = {
+                "episode": episode,
+                "activity": activity,
+                "temperature": temperature,
+                "humidity": humidity,
+            }
+            if "step" in present:
+                values["step"] = _parse_int(row["step"], "step", line)
+            if "occupant" in present:
+                name = (row["occupant"] or "").strip()
+                if not name:
+                    raise ValueError(f"occupant: line {line} has an empty name")
+                values["occupant"] = name
+            if "valid" in present:
+                flag = _parse_int(row["valid"], "valid", line)
+                if flag not in (0, 1):
+                    raise ValueError(f"valid: line {line} has {flag}; allowed are 0 and 1")
+                values["valid"] = bool(flag)
+            if "occupant_action" in present:
+                values["occupant_action"] = _parse_action(
+                    row["occupant_action"], OCCUPANT_ACTIONS, "occupant_action", line
+                )
+            if "shs_action" in present:
+                values["shs_action"] = _parse_action(
+                    row["shs_action"], SHS_ACTIONS, "shs_action", line
+                )
+            if "reward" in present:
+                values["reward"] = _parse_reading(row["reward"], "reward", line)
+            for name, value in values.items():
+                kept[name].append(value)
+
+    dtypes = {
+        "episode": np.int64,
+        "step": np.int64,
+        "activity": np.int32,
+        "temperature": np.float64,
+        "humidity": np.float64,
+        "valid": bool,
+        "occupant_action": np.int32,
+        "shs_action": np.int32,
+        "reward": np.float64,
+        "occupant": object,
+    }
+    arrays = {name: np.asarray(values, dtype=dtypes[name]) for name, values in kept.items()}
+    n_rows = len(kept["episode"])
+    return StepLog(
+        episode=arrays["episode"],
+        activity=arrays["activity"],
+        temperature=arrays["temperature"],
+        humidity=arrays["humidity"],
+        valid=arrays.get("valid", np.ones(n_rows, dtype=bool)),
+        step=arrays.get("step"),
+        occupant=arrays.get("occupant"),
+        occupant_action=arrays.get("occupant_action"),
+        shs_action=arrays.get("shs_action"),
+        reward=arrays.get("reward"),
+        columns=present,
+        episodes_seen=np.array(sorted(episodes_seen), dtype=np.int64),
+        skipped_rows=skipped,
+    )
+
+
+def step_log_to_episodes(
+    log: StepLog,
+) -> tuple[EpisodeBatch, np.ndarray, tuple[str, ...] | None]:
+    """The valid observations of each episode, padded into one batch.
+
+    Returns ``(episodes, episode_ids, occupant_labels)``: the batch has one row per episode id in
+    increasing order, observations in step order (file order without a ``step`` column), padded
+    to the longest episode; ``occupant_labels`` names each episode's occupant, or is None when the
+    log has no ``occupant`` column. Raises ValueError naming an episode that has no usable
+    observation (every row invalid or missing a reading), or one with more than one occupant.
+    """
+    usable = log.valid
+    order = np.lexsort((log.step if log.step is not None else np.arange(log.n_rows), log.episode))
+    order = order[usable[order]]
+    episode_ids = log.episodes_seen
+    empty = np.setdiff1d(episode_ids, log.episode[order])
+    if empty.size:
+        raise ValueError(
+            f"episode {', '.join(str(e) for e in empty)}: no usable observation (every row is "
+            f"invalid or misses a temperature/humidity reading); remove the episode or fix the log"
+        )
+    rows_of_episode = [order[log.episode[order] == e] for e in episode_ids]
+    n_steps = max(rows.size for rows in rows_of_episode)
+    shape = (len(rows_of_episode), n_steps)
+    activity = np.zeros(shape, dtype=np.int32)
+    temperature = np.zeros(shape)  # padding is masked out; 0 keeps NaN away from gradients
+    humidity = np.zeros(shape)
+    mask = np.zeros(shape, dtype=bool)
+    for index, rows in enumerate(rows_of_episode):
+        activity[index, : rows.size] = log.activity[rows]
+        temperature[index, : rows.size] = log.temperature[rows]
+        humidity[index, : rows.size] = log.humidity[rows]
+        mask[index, : rows.size] = True
+    episodes = episode_batch(activity, temperature, humidity, mask)
+    if log.occupant is None:
+        return episodes, episode_ids, None
+    labels = []
+    for episode in episode_ids:
+        names = sorted(set(log.occupant[log.episode == episode]))
+        if len(names) > 1:
+            raise ValueError(
+                f"occupant: episode {episode} has several occupants ({', '.join(names)}); "
+                "an episode has one occupant"
+            )
+        labels.append(names[0])
+    return episodes, episode_ids, tuple(labels)

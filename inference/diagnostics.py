@@ -1,0 +1,463 @@
+"""Offline diagnostics of the occupant model: NUTS on logged episodes and what ArviZ derives.
+
+The episodes' identities are unknown: NUTS runs on ``models.occupant_model`` with ``z``
+marginalised (one ``logsumexp`` factor per episode) and label switching broken by ordering the
+occupants' activity-0 temperature means. From the draws:
+
+- the posterior of each episode's identity, by enumeration: per draw, the softmax over occupants
+  of ``log pi + log p(episode | occupant)`` (``models.episode_log_likelihood``, the likelihood the
+  model itself uses), stored as the posterior variable ``identity_probability``;
+- summaries (mean, sd, HDI, ``r_hat``, bulk/tail ESS), trace and posterior plots;
+- a posterior predictive check: replicated temperature/humidity readings drawn from the model
+  (``z`` drawn from its enumerated posterior) against the observed ones, per activity;
+- LOO (PSIS) over episodes of the 12d model (one preference per activity) against the 4d model
+  (one per occupant), from the per-episode factor ``episode_log_likelihood``.
+
+Chains start from a data-driven point (episodes split into quantile groups of their mean
+temperature, jittered per chain): started from the prior, a two-occupant chain can settle in a
+mode where one occupant explains every episode and the other sits unused at its prior.
+"""
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import arviz
+import jax
+import jax.numpy as jnp
+import matplotlib
+import numpy as np
+import numpyro
+import pandas as pd
+import xarray as xr
+from jax import Array
+from jax.scipy.special import log_softmax
+from numpyro.infer import MCMC, NUTS
+from numpyro.infer.util import unconstrain_fn
+
+from models import (
+    N_ACTIVITIES,
+    EpisodeBatch,
+    PreferencePrior,
+    Preferences,
+    activity_index,
+    episode_log_likelihood,
+    occupant_model,
+)
+
+matplotlib.use("Agg")  # files only, no display
+import matplotlib.pyplot as plt  # noqa: E402
+
+__all__ = [
+    "CHAIN_METHODS",
+    "CI_PROB",
+    "IDENTITY_VARIABLE",
+    "PREFERENCE_VARIABLES",
+    "REPRESENTATIONS",
+    "DiagnosticsResult",
+    "NutsConfig",
+    "compare_representations",
+    "fit_nuts",
+    "identity_log_posterior",
+    "initial_preferences",
+    "plot_posterior",
+    "plot_ppc",
+    "plot_trace",
+    "posterior_preferences",
+    "preference_summary",
+    "replicate_observations",
+    "run_diagnostics",
+    "to_datatree",
+]
+
+REPRESENTATIONS = {"12d": N_ACTIVITIES, "4d": 1}  # preference rows: per activity, or one shared
+CHAIN_METHODS = ("sequential", "vectorized")  # both run on one device; 2 cores cannot do better
+CI_PROB = 0.94  # [choice] credible interval of summaries and plots (ArviZ's former default)
+PREFERENCE_VARIABLES = ("temperature_mean", "temperature_std", "humidity_mean", "humidity_std")
+IDENTITY_VARIABLE = "identity_probability"
+_INIT_JITTER = 0.05  # relative spread of the chains' starting points around the data-driven one
+_PPC_REPLICATES = 50  # posterior draws replicated for the posterior predictive check
+
+
+@dataclass(frozen=True)
+class NutsConfig:
+    """NUTS settings: chains, kept draws and warm-up draws per chain, how chains run
+    (``"sequential"`` or ``"vectorized"``), the step-size adaptation target, a progress bar,
+    and the preference prior of the model."""
+
+    num_chains: int = 2
+    num_draws: int = 500
+    num_warmup: int = 500
+    chain_method: str = "sequential"
+    target_accept_prob: float = 0.8
+    progress_bar: bool = False
+    prior: PreferencePrior = field(default_factory=PreferencePrior)
+
+    def __post_init__(self) -> None:
+        for name in ("num_chains", "num_draws", "num_warmup"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{name}={value!r}: must be an integer >= 1")
+        if self.chain_method not in CHAIN_METHODS:
+            raise ValueError(
+                f"chain_method={self.chain_method!r}: allowed {', '.join(CHAIN_METHODS)}"
+            )
+        if not 0 < self.target_accept_prob < 1:
+            raise ValueError(
+                f"target_accept_prob={self.target_accept_prob!r}: must lie strictly in (0, 1)"
+            )
+
+
+class DiagnosticsResult(NamedTuple):
+    """What ``run_diagnostics`` derives: the 12d and 4d posteriors (ArviZ DataTrees), the 12d
+    ``summary`` table and the ``loo`` comparison table (pandas DataFrames)."""
+
+    posterior: xr.DataTree
+    posterior_4d: xr.DataTree
+    summary: pd.DataFrame
+    loo: pd.DataFrame
+
+
+def _check_episodes(episodes: EpisodeBatch, n_occupants: int) -> None:
+    if not isinstance(n_occupants, int) or n_occupants < 1:
+        raise ValueError(f"n_occupants={n_occupants!r}: must be an integer >= 1")
+    n_episodes = episodes.activity.shape[0]
+    if n_episodes < n_occupants:
+        raise ValueError(
+            f"episodes: {n_episodes} episode(s) for n_occupants={n_occupants}; need at least one "
+            "episode per occupant"
+        )
+    empty = np.flatnonzero(~np.asarray(episodes.mask).any(axis=1))
+    if empty.size:
+        raise ValueError(f"episodes: batch row(s) {empty.tolist()} have no valid observation")
+
+
+def initial_preferences(
+    episodes: EpisodeBatch, n_occupants: int, n_activities: int, prior: PreferencePrior
+) -> Preferences:
+    """A data-driven starting point (n_occupants, n_activities, 2).
+
+    Episodes are sorted by their mean temperature and cut into ``n_occupants`` groups of (nearly)
+    equal size; each group's masked mean and sd per preference row (sd at least 1.1 times the
+    prior's floor; an empty row takes the prior's location) become one occupant, and occupants
+    are sorted by their row-0 temperature mean, as the model's ordering requires.
+    """
+    mask = np.asarray(episodes.mask)
+    readings = np.stack([np.asarray(episodes.temperature), np.asarray(episodes.humidity)], -1)
+    rows = np.asarray(activity_index(episodes.activity, n_activities))
+    episode_temperature = np.where(mask, readings[..., 0], 0.0).sum(1) / mask.sum(1)
+    groups = np.array_split(np.argsort(episode_temperature, kind="stable"), n_occupants)
+    floor = np.asarray(prior.std_floor)
+    mean = np.empty((n_occupants, n_activities, 2))
+    std = np.empty((n_occupants, n_activities, 2))
+    for occupant, group in enumerate(groups):
+        for row in range(n_activities):
+            selected = mask[group] & (rows[group] == row)
+            values = readings[group][selected]  # (n_values, 2)
+            if values.shape[0] == 0:
+                mean[occupant, row], std[occupant, row] = prior.mean_loc, 2.0 * floor
+                continue
+            mean[occupant, row] = values.mean(0)
+            std[occupant, row] = np.maximum(values.std(0), 1.1 * floor)
+    order = np.argsort(mean[:, 0, 0], kind="stable")
+    return Preferences(mean=mean[order], std=std[order])
+
+
+def _site_values(preferences: Preferences) -> dict[str, np.ndarray]:
+    """Constrained values of the model's latent sites (ordered variant) for ``preferences``."""
+    mean, std = np.asarray(preferences.mean), np.asarray(preferences.std)
+    values = {
+        "temperature_mean_ordered": mean[:, 0, 0],
+        "humidity_mean": mean[..., 1],
+        "temperature_std": std[..., 0],
+        "humidity_std": std[..., 1],
+    }
+    if mean.shape[1] > 1:
+        values["temperature_mean_rest"] = mean[:, 1:, 0]
+    return values
+
+
+def _chain_initial_params(
+    key: Array, start: Preferences, model_kwargs: dict, num_chains: int, prior: PreferencePrior
+) -> dict[str, Array]:
+    """Unconstrained starting points, one jittered copy of ``start`` per chain (leading axis)."""
+    floor = np.asarray(prior.std_floor)
+    per_chain = []
+    for chain_key in jax.random.split(key, num_chains):
+        key_mean, key_std = jax.random.split(chain_key)
+        std = np.asarray(start.std)
+        noise_mean = np.asarray(jax.random.normal(key_mean, std.shape))
+        noise_std = np.asarray(jax.random.normal(key_std, std.shape))
+        mean = np.asarray(start.mean) + _INIT_JITTER * std * noise_mean
+        jittered_std = np.maximum(std * np.exp(_INIT_JITTER * noise_std), 1.05 * floor)
+        order = np.argsort(mean[:, 0, 0], kind="stable")
+        values = _site_values(Preferences(mean=mean[order], std=jittered_std[order]))
+        per_chain.append(unconstrain_fn(occupant_model, (), model_kwargs, values))
+    return jax.tree.map(lambda *arrays: jnp.stack(arrays), *per_chain)
+
+
+def fit_nuts(
+    key: Array,
+    episodes: EpisodeBatch,
+    n_occupants: int,
+    n_activities: int = N_ACTIVITIES,
+    config: NutsConfig = NutsConfig(),
+) -> MCMC:
+    """NUTS on the episodes with identities marginalised and occupants ordered; the fitted MCMC.
+
+    ``n_activities`` is 3 (12d) or 1 (4d). Raises ValueError on fewer episodes than occupants or
+    an episode without valid observations.
+    """
+    _check_episodes(episodes, n_occupants)
+    model_kwargs = dict(
+        episodes=episodes,
+        n_occupants=n_occupants,
+        n_activities=n_activities,
+        prior=config.prior,
+        marginalize_identity=True,
+        order_occupants=True,
+    )
+    key_init, key_run = jax.random.split(key)
+    start = initial_preferences(episodes, n_occupants, n_activities, config.prior)
+    init_params = _chain_initial_params(
+        key_init, start, model_kwargs, config.num_chains, config.prior
+    )
+    mcmc = MCMC(
+        NUTS(occupant_model, target_accept_prob=config.target_accept_prob),
+        num_warmup=config.num_warmup,
+        num_samples=config.num_draws,
+        num_chains=config.num_chains,
+        chain_method=config.chain_method,
+        progress_bar=config.progress_bar,
+    )
+    mcmc.run(key_run, init_params=init_params, **model_kwargs)
+    return mcmc
+
+
+def posterior_preferences(tree: xr.DataTree) -> Preferences:
+    """Posterior draws as Preferences with arrays (chain, draw, n_occupants, n_activities, 2)."""
+    posterior = tree["posterior"]
+
+    def stacked(variable: str) -> np.ndarray:
+        parts = [posterior[f"temperature_{variable}"], posterior[f"humidity_{variable}"]]
+        return np.stack(
+            [part.transpose("chain", "draw", "occupant", "activity").values for part in parts],
+            axis=-1,
+        )
+
+    return Preferences(mean=stacked("mean"), std=stacked("std"))
+
+
+def identity_log_posterior(preferences: Preferences, episodes: EpisodeBatch) -> Array:
+    """Log posterior of each episode's identity by enumeration, uniform prior on occupants.
+
+    ``preferences`` arrays (*draws, n_occupants, n_activities, 2); returns
+    (*draws, n_episodes, n_occupants), log-softmax over occupants of the episodes' likelihoods.
+    """
+    mean = jnp.asarray(preferences.mean)
+    std = jnp.asarray(preferences.std)
+    draw_shape = mean.shape[:-3]
+    flat = Preferences(
+        mean=mean.reshape(-1, *mean.shape[-3:]), std=std.reshape(-1, *std.shape[-3:])
+    )
+    log_likelihood = jax.vmap(lambda draw: episode_log_likelihood(draw, episodes))(flat)
+    log_posterior = log_softmax(log_likelihood, axis=-1)  # uniform pi cancels
+    return log_posterior.reshape(*draw_shape, *log_posterior.shape[-2:])
+
+
+def to_datatree(
+    mcmc: MCMC, episodes: EpisodeBatch, episode_ids, n_activities: int = N_ACTIVITIES
+) -> xr.DataTree:
+    """ArviZ DataTree of a fitted ``fit_nuts``: posterior (the four preference variables over
+    (occupant, activity), the sampler's own sites, and ``identity_probability`` over
+    (episode, occupant)), sample stats, the per-episode ``log_likelihood`` and the observations
+    (``observed_data``: temperature, humidity NaN where not valid; activity)."""
+    n_occupants = int(mcmc.get_samples()["temperature_std"].shape[-2])
+    activity_coords = list(range(n_activities)) if n_activities > 1 else ["all"]
+    coords = {
+        "occupant": list(range(n_occupants)),
+        "activity": activity_coords,
+        "episode": [int(e) for e in episode_ids],
+    }
+    dims = {name: ["occupant", "activity"] for name in PREFERENCE_VARIABLES}
+    dims["temperature_mean_ordered"] = ["occupant"]
+    dims["temperature_mean_rest"] = ["occupant", "activity_rest"]
+    dims["episode_log_likelihood"] = ["episode"]
+    coords["activity_rest"] = activity_coords[1:]
+    tree = arviz.from_numpyro(mcmc, log_likelihood=True, coords=coords, dims=dims)
+    preferences = posterior_preferences(tree)
+    identity = np.exp(np.asarray(identity_log_posterior(preferences, episodes)))
+    posterior = tree["posterior"].to_dataset()
+    posterior[IDENTITY_VARIABLE] = xr.DataArray(
+        identity,
+        dims=("chain", "draw", "episode", "occupant"),
+        coords={"episode": coords["episode"], "occupant": coords["occupant"]},
+        attrs={"description": "posterior probability of each episode's occupant, per draw"},
+    )
+    tree["posterior"] = xr.DataTree(posterior)
+    mask = np.asarray(episodes.mask)
+    observed = xr.Dataset(
+        {
+            "temperature": (("episode", "step"), np.where(mask, episodes.temperature, np.nan)),
+            "humidity": (("episode", "step"), np.where(mask, episodes.humidity, np.nan)),
+            "activity": (("episode", "step"), np.asarray(episodes.activity)),
+        },
+        coords={"episode": coords["episode"]},
+    )
+    tree["observed_data"] = xr.DataTree(observed)
+    return tree
+
+
+def preference_summary(tree: xr.DataTree, ci_prob: float = CI_PROB) -> pd.DataFrame:
+    """ArviZ summary of the preference variables: mean, sd, HDI bounds, ESS (bulk, tail),
+    ``r_hat`` and Monte Carlo standard errors; one row per (variable, occupant, activity)."""
+    return arviz.summary(
+        tree,
+        var_names=list(PREFERENCE_VARIABLES),
+        ci_prob=ci_prob,
+        ci_kind="hdi",
+        round_to="none",
+    )
+
+
+def compare_representations(trees: Mapping[str, xr.DataTree]) -> pd.DataFrame:
+    """PSIS-LOO comparison over episodes (``arviz.compare``), best model first: ``elpd``,
+    ``elpd_diff`` against the best, their standard errors, ``p`` and stacking weights."""
+    return arviz.compare(dict(trees), var_name="episode_log_likelihood", round_to="none")
+
+
+def replicate_observations(
+    key: Array, preferences: Preferences, identities: Array, episodes: EpisodeBatch
+) -> EpisodeBatch:
+    """Readings replicated from the model: the episodes' activities and mask, the given
+    ``identities`` (n_episodes,) and fixed ``preferences`` (n_occupants, n_activities, 2).
+
+    The model's own observation sites, sampled (``observed=False``) with ``z`` conditioned.
+    """
+    n_occupants, n_activities = preferences.mean.shape[:2]
+    conditioned = numpyro.handlers.condition(occupant_model, {"z": jnp.asarray(identities)})
+    trace = numpyro.handlers.trace(numpyro.handlers.seed(conditioned, key)).get_trace(
+        episodes,
+        n_occupants,
+        n_activities=n_activities,
+        preferences=preferences,
+        observed=False,
+    )
+    return episodes._replace(
+        temperature=trace["temperature"]["value"], humidity=trace["humidity"]["value"]
+    )
+
+
+def _posterior_replicates(
+    key: Array, tree: xr.DataTree, episodes: EpisodeBatch, num_replicates: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Replicated (temperature, humidity), each (num_replicates, n_episodes, n_steps): for
+    randomly chosen draws, ``z`` from its enumerated posterior, readings from the model."""
+    preferences = posterior_preferences(tree)
+    flat = Preferences(*(part.reshape(-1, *part.shape[2:]) for part in preferences))
+    identity = tree["posterior"][IDENTITY_VARIABLE].transpose(
+        "chain", "draw", "episode", "occupant"
+    )
+    log_identity = np.log(identity.values.reshape(-1, *identity.shape[2:]))
+    key_draws, key_replicate = jax.random.split(key)
+    n_draws = flat.mean.shape[0]
+    chosen = jax.random.choice(key_draws, n_draws, (min(num_replicates, n_draws),), replace=False)
+
+    def one(replicate_key: Array, draw: Array) -> tuple[Array, Array]:
+        key_z, key_readings = jax.random.split(replicate_key)
+        z = jax.random.categorical(key_z, jnp.asarray(log_identity)[draw])
+        preferences_draw = Preferences(jnp.asarray(flat.mean)[draw], jnp.asarray(flat.std)[draw])
+        replicated = replicate_observations(key_readings, preferences_draw, z, episodes)
+        return replicated.temperature, replicated.humidity
+
+    keys = jax.random.split(key_replicate, chosen.shape[0])
+    temperature, humidity = jax.vmap(one)(keys, chosen)
+    return np.asarray(temperature), np.asarray(humidity)
+
+
+def _save_plot_collection(collection, title: str) -> matplotlib.figure.Figure:
+    """The matplotlib figure of an arviz-plots PlotCollection, titled."""
+    figure = collection.viz["figure"].item()
+    figure.suptitle(title)
+    return figure
+
+
+def plot_trace(tree: xr.DataTree) -> matplotlib.figure.Figure:
+    """Trace and marginal density per chain of every preference variable."""
+    collection = arviz.plot_trace_dist(
+        tree, var_names=list(PREFERENCE_VARIABLES), backend="matplotlib"
+    )
+    return _save_plot_collection(collection, "NUTS traces (one line per chain)")
+
+
+def plot_posterior(tree: xr.DataTree, ci_prob: float = CI_PROB) -> matplotlib.figure.Figure:
+    """Marginal posterior of every preference parameter with its HDI and mean."""
+    collection = arviz.plot_dist(
+        tree,
+        var_names=list(PREFERENCE_VARIABLES),
+        ci_kind="hdi",
+        ci_prob=ci_prob,
+        point_estimate="mean",
+        backend="matplotlib",
+    )
+    return _save_plot_collection(collection, f"Posterior of the preferences ({ci_prob:.0%} HDI)")
+
+
+def plot_ppc(
+    key: Array, tree: xr.DataTree, episodes: EpisodeBatch, num_replicates: int = _PPC_REPLICATES
+) -> matplotlib.figure.Figure:
+    """Posterior predictive check: empirical CDFs of the valid readings per activity, observed
+    (black) against ``num_replicates`` replications from the posterior (thin blue)."""
+    temperature, humidity = _posterior_replicates(key, tree, episodes, num_replicates)
+    mask = np.asarray(episodes.mask)
+    activity = np.asarray(episodes.activity)
+    observed = {
+        "temperature": np.asarray(episodes.temperature),
+        "humidity": np.asarray(episodes.humidity),
+    }
+    replicated = {"temperature": temperature, "humidity": humidity}
+    units = {"temperature": "temperature (°C)", "humidity": "humidity (%RH)"}
+    n_activities = int(activity[mask].max()) + 1
+    figure, axes = plt.subplots(
+        2, n_activities, figsize=(4 * n_activities, 6), squeeze=False, constrained_layout=True
+    )
+    for row, variable in enumerate(("temperature", "humidity")):
+        for k in range(n_activities):
+            selected = mask & (activity == k)
+            axis = axes[row, k]
+            for replicate in replicated[variable]:
+                _plot_ecdf(axis, replicate[selected], color="tab:blue", alpha=0.15, linewidth=0.8)
+            _plot_ecdf(axis, observed[variable][selected], color="black", linewidth=1.6)
+            axis.set_xlabel(units[variable])
+            axis.set_title(f"activity {k}")
+            axis.set_ylabel("ECDF")
+    figure.suptitle("Posterior predictive check: observed (black) vs replicated (blue)")
+    return figure
+
+
+def _plot_ecdf(axis, values: np.ndarray, **style) -> None:
+    values = np.sort(values)
+    if values.size:
+        axis.step(values, np.arange(1, values.size + 1) / values.size, where="post", **style)
+
+
+def run_diagnostics(
+    key: Array,
+    episodes: EpisodeBatch,
+    episode_ids,
+    n_occupants: int,
+    config: NutsConfig = NutsConfig(),
+) -> DiagnosticsResult:
+    """Fit the 12d and the 4d model by NUTS, summarise the 12d one, compare both by LOO."""
+    trees = {}
+    for key_fit, (name, n_activities) in zip(
+        jax.random.split(key, len(REPRESENTATIONS)), REPRESENTATIONS.items(), strict=True
+    ):
+        mcmc = fit_nuts(key_fit, episodes, n_occupants, n_activities, config)
+        trees[name] = to_datatree(mcmc, episodes, episode_ids, n_activities)
+    return DiagnosticsResult(
+        posterior=trees["12d"],
+        posterior_4d=trees["4d"],
+        summary=preference_summary(trees["12d"]),
+        loo=compare_representations(trees),
+    )

@@ -1,0 +1,174 @@
+"""Divergences between preferences: the paper's discretised Jensen-Shannon (Algorithm 1), the
+exact Gaussian JS divergence by quadrature, and the two-sample Kolmogorov-Smirnov test.
+
+All functions are elementwise over broadcastable parameter arrays, pure JAX, natural log.
+"""
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+from jax.scipy.special import logsumexp
+from jax.scipy.stats import norm
+
+from models import Preferences
+
+__all__ = [
+    "COMBINE_METHODS",
+    "DIVERGENCE_METHODS",
+    "jsd_algorithm1",
+    "jsd_gaussian",
+    "ks_two_sample",
+    "preference_divergence",
+]
+
+ALGORITHM1_GRID_SIZE = 512  # [choice] points of the discretisation grid
+ALGORITHM1_GRID_WIDTH = 6.0  # [choice] half-width in stds; mass outside is below 2e-9
+QUADRATURE_SIZE = 4096  # uniform quadrature nodes of the exact JS divergence
+QUADRATURE_WIDTH = 10.0  # half-width in stds; tails beyond are below 1e-22
+DIVERGENCE_METHODS = ("algorithm1", "gaussian")
+COMBINE_METHODS = ("mean", "max")  # [choice] SPEC section 5; mean is the default
+
+
+def _log_densities(mean_a, std_a, mean_b, std_b, size: int, width: float):
+    """Log densities of both Gaussians on a uniform grid of ``size`` points spanning
+    ``mean -/+ width std`` of both, and the grid step; shapes (..., size), (...).
+
+    The grid is built as offsets from ``mean_a`` so float32 keeps its resolution at 20-70.
+    """
+    shift = mean_b - mean_a
+    low = jnp.minimum(-width * std_a, shift - width * std_b)
+    high = jnp.maximum(width * std_a, shift + width * std_b)
+    offset = low[..., None] + (high - low)[..., None] * jnp.linspace(0.0, 1.0, size)
+    log_a = norm.logpdf(offset / std_a[..., None]) - jnp.log(std_a)[..., None]
+    log_b = norm.logpdf((offset - shift[..., None]) / std_b[..., None]) - jnp.log(std_b)[..., None]
+    return log_a, log_b, (high - low) / (size - 1)
+
+
+def _mixture_divergence(log_a: Array, log_b: Array) -> Array:
+    """Pointwise ``(a log(a / m) + b log(b / m)) / 2`` with ``m = (a + b) / 2``, ``0 log 0 = 0``.
+
+    Evaluated from log densities so that underflow gives 0, never ``0 * inf``.
+    """
+    log_middle = jnp.logaddexp(log_a, log_b) - jnp.log(2.0)
+
+    def term(log_p: Array) -> Array:
+        p = jnp.exp(log_p)
+        return jnp.where(p > 0, p * (log_p - log_middle), 0.0)
+
+    return 0.5 * (term(log_a) + term(log_b))
+
+
+def _broadcast(*arrays) -> list[Array]:
+    """Float arrays broadcast to a common shape."""
+    return jnp.broadcast_arrays(*(jnp.asarray(x, dtype=jnp.result_type(float)) for x in arrays))
+
+
+@partial(jax.jit, static_argnames=("grid_size",))
+def jsd_algorithm1(
+    mean_a,
+    std_a,
+    mean_b,
+    std_b,
+    *,
+    amplification: float = 1.0,
+    grid_size: int = ALGORITHM1_GRID_SIZE,
+    grid_width: float = ALGORITHM1_GRID_WIDTH,
+) -> Array:
+    """The paper's Algorithm 1: ``amplification * sqrt(JS(d_a, d_b))``.
+
+    ``d_a`` and ``d_b`` are the two Gaussian densities evaluated on one uniform grid of
+    ``grid_size`` points spanning ``mean -/+ grid_width std`` of both, each normalised to sum to 1;
+    their discrete JS divergence (natural log, ``0 log 0 = 0``) approximates the continuous one.
+    Broadcasts over its parameter arrays.
+    """
+    arguments = _broadcast(mean_a, std_a, mean_b, std_b)
+    log_a, log_b, _ = _log_densities(*arguments, grid_size, grid_width)
+    log_a = log_a - logsumexp(log_a, axis=-1, keepdims=True)  # normalised: sum to 1
+    log_b = log_b - logsumexp(log_b, axis=-1, keepdims=True)
+    divergence = jnp.clip(_mixture_divergence(log_a, log_b).sum(-1), 0.0, jnp.log(2.0))
+    return amplification * jnp.sqrt(divergence)
+
+
+@partial(jax.jit, static_argnames=("n_points",))
+def jsd_gaussian(mean_a, std_a, mean_b, std_b, *, n_points: int = QUADRATURE_SIZE) -> Array:
+    """Jensen-Shannon divergence (natural log, in [0, ln 2]) of two Gaussians, by quadrature.
+
+    Rectangle rule on ``n_points`` uniform nodes over ``mean -/+ 10 std`` of both. The integrand is
+    smooth and negligible at the ends, so the rule is spectrally accurate while the step stays
+    below about a third of the smaller std (span / n_points < std_min / 3); float32 rounding then
+    limits it to about 1e-7 (measured against scipy's adaptive quadrature).
+    """
+    arguments = _broadcast(mean_a, std_a, mean_b, std_b)
+    log_a, log_b, step = _log_densities(*arguments, n_points, QUADRATURE_WIDTH)
+    return jnp.clip(_mixture_divergence(log_a, log_b).sum(-1) * step, 0.0, jnp.log(2.0))
+
+
+def _kolmogorov_survival(x: Array, n_terms: int = 100) -> Array:
+    """P(K > x) of the Kolmogorov distribution, ``2 sum_k (-1)^(k-1) exp(-2 k^2 x^2)``."""
+    k = jnp.arange(1, n_terms + 1, dtype=jnp.result_type(float))
+    terms = (-1.0) ** (k - 1) * jnp.exp(-2.0 * k**2 * jnp.asarray(x)[..., None] ** 2)
+    # The series converges slowly near 0, where the survival is 1.
+    return jnp.where(x < 0.2, 1.0, jnp.clip(2.0 * terms.sum(-1), 0.0, 1.0))
+
+
+@jax.jit
+def ks_two_sample(x: Array, y: Array) -> tuple[Array, Array]:
+    """Two-sample Kolmogorov-Smirnov test of 1-D samples ``x`` (n,) and ``y`` (m,), two-sided.
+
+    Returns (statistic D, p-value). D is exact (ties included), as scipy's ``ks_2samp``. The
+    p-value is asymptotic: the Kolmogorov distribution at ``sqrt(n m / (n + m)) D`` (scipy's
+    ``kstwobign``); ``ks_2samp``'s default exact p-value differs from it for small samples.
+    """
+    x = jnp.sort(jnp.asarray(x, dtype=jnp.result_type(float)))
+    y = jnp.sort(jnp.asarray(y, dtype=jnp.result_type(float)))
+    pooled = jnp.concatenate([x, y])
+    cdf_x = jnp.searchsorted(x, pooled, side="right") / x.shape[0]
+    cdf_y = jnp.searchsorted(y, pooled, side="right") / y.shape[0]
+    statistic = jnp.max(jnp.abs(cdf_x - cdf_y))
+    effective = x.shape[0] * y.shape[0] / (x.shape[0] + y.shape[0])
+    return statistic, _kolmogorov_survival(jnp.sqrt(effective) * statistic)
+
+
+@partial(jax.jit, static_argnames=("method", "combine"))
+def preference_divergence(
+    episode_preferences: Preferences,
+    stored_preferences: Preferences,
+    counts: Array,
+    *,
+    method: str = "algorithm1",
+    combine: str = "mean",
+    amplification: float = 1.0,
+) -> Array:
+    """One divergence between an episode's preferences and stored ones.
+
+    Shapes: episode (n_activities, 2), stored (..., n_activities, 2) (e.g. a whole pool),
+    ``counts`` (n_activities,) valid observations of the episode. Each (activity, variable) pair is
+    compared by ``method``: ``"algorithm1"`` (paper) or ``"gaussian"`` (the exact JS, square root,
+    times ``amplification``, i.e. Algorithm 1 without discretisation). The values are combined by
+    ``combine`` (``"mean"`` or ``"max"``) over the activities with at least one valid observation;
+    activities without any are excluded, and with none at all the result is ``inf``.
+    Returns shape (...,).
+    """
+    if method not in DIVERGENCE_METHODS:
+        raise ValueError(f"method={method!r}: allowed {DIVERGENCE_METHODS}")
+    if combine not in COMBINE_METHODS:
+        raise ValueError(f"combine={combine!r}: allowed {COMBINE_METHODS}")
+    arguments = (
+        episode_preferences.mean,
+        episode_preferences.std,
+        stored_preferences.mean,
+        stored_preferences.std,
+    )
+    if method == "algorithm1":
+        cells = jsd_algorithm1(*arguments, amplification=amplification)
+    else:
+        cells = amplification * jnp.sqrt(jsd_gaussian(*arguments))
+    observed = jnp.broadcast_to((jnp.asarray(counts) > 0)[:, None], cells.shape)
+    if combine == "mean":
+        total = jnp.where(observed, cells, 0.0).sum((-2, -1))
+        combined = total / observed.sum((-2, -1))
+    else:
+        combined = jnp.where(observed, cells, -jnp.inf).max((-2, -1))
+    return jnp.where(observed.any((-2, -1)), combined, jnp.inf)

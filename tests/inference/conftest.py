@@ -1,0 +1,40 @@
+"""Shared small pools and synthetic episodes for the inference tests."""
+
+import numpy as np
+import pytest
+
+from models import Preferences, validated_preferences
+
+
+def sample_episode(
+    rng: np.random.Generator, preferences: Preferences, occupant: int, n_steps: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(activity, temperature, humidity, valid) of one synthetic episode of ``occupant``.
+
+    Activities cycle through the pool's activities in blocks; about 20% of steps are invalid.
+    """
+    n_activities = preferences.mean.shape[1]
+    activity = np.repeat(np.arange(3), -(-n_steps // 3))[:n_steps] % n_activities
+    mean = np.asarray(preferences.mean)[occupant, activity]
+    std = np.asarray(preferences.std)[occupant, activity]
+    readings = rng.normal(mean, std)
+    valid = rng.random(n_steps) > 0.2
+    return activity.astype(np.int32), readings[:, 0], readings[:, 1], valid
+
+
+@pytest.fixture(scope="session")
+def pool_12d() -> Preferences:
+    """Two occupants whose preferences differ by about one std per activity (12d)."""
+    mean = np.array(
+        [
+            [[26.0, 50.0], [24.0, 50.0], [22.0, 45.0]],
+            [[25.0, 52.0], [23.5, 48.0], [21.0, 45.0]],
+        ]
+    )
+    std = np.array(
+        [
+            [[1.0, 2.0], [0.8, 1.5], [1.2, 2.5]],
+            [[0.9, 1.8], [1.0, 2.0], [0.7, 1.2]],
+        ]
+    )
+    return validated_preferences(mean, std)

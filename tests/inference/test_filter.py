@@ -1,0 +1,260 @@
+"""The online belief filter against numpyro's enumeration of z and brute-force Bayes (scipy)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.stats as stats
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpyro.infer.util import log_density
+from scipy.special import logsumexp as np_logsumexp
+
+from inference import (
+    FilterConfig,
+    belief_probabilities,
+    episode_log_evidence,
+    filter_episode,
+    filter_params,
+    init_belief,
+    update_belief,
+)
+from models import episode_batch, occupant_model, validated_preferences
+from tests.inference.conftest import sample_episode
+
+N_STEPS = 24  # one fixed episode length so that every jitted function compiles once
+# Beliefs are probabilities from float32 log-likelihood sums of ~50 terms: ~1e-6 absolute error.
+BELIEF_ATOL = 1e-5
+PROPERTY_SETTINGS = settings(max_examples=20, derandomize=True, deadline=None)
+
+
+@pytest.fixture(scope="module")
+def run_filter():
+    """Jitted filter_episode for each likelihood (compiled once per config)."""
+    return jax.jit(filter_episode, static_argnums=5)
+
+
+def enumerated_posterior(preferences, episode, identity_probs):
+    """Posterior of z for one episode from numpyro's log_density with z set to each value."""
+    batch = episode_batch(*(np.asarray(a)[None] for a in episode))
+    kwargs = dict(preferences=preferences, identity_probs=identity_probs)
+    n_occupants = preferences.mean.shape[0]
+    joint = [
+        float(log_density(occupant_model, (batch, n_occupants), kwargs, {"z": jnp.array([i])})[0])
+        for i in range(n_occupants)
+    ]
+    return np.exp(np.asarray(joint) - np_logsumexp(joint))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("n_activities", [3, 1])
+def test_plugin_filter_equals_numpyro_enumeration(pool_12d, run_filter, seed, n_activities):
+    rng = np.random.default_rng(seed)
+    pool = validated_preferences(pool_12d.mean[:, :n_activities], pool_12d.std[:, :n_activities])
+    episode = sample_episode(rng, pool, occupant=seed % 2, n_steps=N_STEPS)
+    identity_probs = jnp.array([0.4, 0.6])
+    config = FilterConfig()
+    state = init_belief(jnp.log(identity_probs), n_activities)
+    final, beliefs = run_filter(filter_params(pool, config), *episode, config, state)
+    expected = enumerated_posterior(pool, episode, identity_probs)
+    np.testing.assert_allclose(np.asarray(belief_probabilities(final)), expected, atol=BELIEF_ATOL)
+    np.testing.assert_allclose(np.asarray(beliefs[-1]), expected, atol=BELIEF_ATOL)
+
+
+def brute_force_plugin(pool, episode, floor):
+    """Posterior of z under a uniform prior: products of scipy Normal densities (float64)."""
+    activity, temperature, humidity, valid = episode
+    mean = np.asarray(pool.mean)
+    std = np.maximum(np.asarray(pool.std), floor)
+    log_joint = np.zeros(mean.shape[0])
+    for k, t, h, ok in zip(activity, temperature, humidity, valid, strict=True):
+        if ok:
+            log_joint += stats.norm.logpdf(t, mean[:, k, 0], std[:, k, 0])
+            log_joint += stats.norm.logpdf(h, mean[:, k, 1], std[:, k, 1])
+    return np.exp(log_joint - np_logsumexp(log_joint))
+
+
+def brute_force_conjugate(pool, episode, config):
+    """Posterior of z with preferences integrated out: sequential scipy Student-t predictives.
+
+    Written independently of the library: the NIG update is done one observation at a time.
+    """
+    activity, temperature, humidity, valid = episode
+    prior = config.prior.nig()
+    n_occupants, n_activities, _ = pool.mean.shape
+    count = config.pseudo_count
+    mean = np.asarray(pool.mean, dtype=float)
+    std = np.maximum(np.asarray(pool.std, dtype=float), config.std_floor)
+    loc0, kappa0, alpha0, beta0 = (np.asarray(part, dtype=float) for part in prior)
+    # the pool entry as `count` observations with that mean and population sd
+    kappa = kappa0 + count + np.zeros_like(mean)
+    loc = (kappa0 * loc0 + count * mean) / kappa
+    alpha = alpha0 + count / 2 + np.zeros_like(mean)
+    beta = beta0 + count * std**2 / 2 + kappa0 * count * (mean - loc0) ** 2 / (2 * kappa)
+    log_joint = np.zeros(n_occupants)
+    for k, t, h, ok in zip(activity, temperature, humidity, valid, strict=True):
+        if not ok:
+            continue
+        for v, x in enumerate((t, h)):
+            cell = (slice(None), k, v)
+            scale = np.sqrt(beta[cell] * (kappa[cell] + 1) / (alpha[cell] * kappa[cell]))
+            log_joint += stats.t.logpdf(x, df=2 * alpha[cell], loc=loc[cell], scale=scale)
+            # one-observation NIG update
+            new_kappa = kappa[cell] + 1
+            beta[cell] = beta[cell] + kappa[cell] * (x - loc[cell]) ** 2 / (2 * new_kappa)
+            loc[cell] = (kappa[cell] * loc[cell] + x) / new_kappa
+            kappa[cell] = new_kappa
+            alpha[cell] = alpha[cell] + 0.5
+    return np.exp(log_joint - np_logsumexp(log_joint))
+
+
+@pytest.mark.parametrize("likelihood", ["plugin", "conjugate"])
+@pytest.mark.parametrize("jit", [False, True])
+def test_filter_equals_brute_force(pool_12d, run_filter, likelihood, jit):
+    rng = np.random.default_rng(7)
+    # a std below the floor checks that the floor is applied
+    pool = validated_preferences(pool_12d.mean, pool_12d.std.at[0, 0, 0].set(0.2))
+    episode = sample_episode(rng, pool, occupant=1, n_steps=N_STEPS)
+    config = FilterConfig(likelihood=likelihood, pseudo_count=6.0)
+    function = run_filter if jit else filter_episode
+    final, _ = function(filter_params(pool, config), *episode, config)
+    if likelihood == "plugin":
+        expected = brute_force_plugin(pool, episode, config.std_floor)
+    else:
+        expected = brute_force_conjugate(pool, episode, config)
+    np.testing.assert_allclose(np.asarray(belief_probabilities(final)), expected, atol=BELIEF_ATOL)
+
+
+@pytest.mark.parametrize("likelihood", ["plugin", "conjugate"])
+def test_evidence_matches_final_belief(pool_12d, run_filter, likelihood):
+    """The closed-form episode evidence, normalised, is the filter's sequential posterior."""
+    episode = sample_episode(np.random.default_rng(3), pool_12d, occupant=0, n_steps=N_STEPS)
+    config = FilterConfig(likelihood=likelihood)
+    params = filter_params(pool_12d, config)
+    final, _ = run_filter(params, *episode, config)
+    evidence = episode_log_evidence(params, *episode, config)
+    np.testing.assert_allclose(
+        np.asarray(jax.nn.softmax(evidence)),
+        np.asarray(belief_probabilities(final)),
+        atol=BELIEF_ATOL,
+    )
+
+
+episode_strategy = st.tuples(
+    st.lists(st.integers(0, 2), min_size=N_STEPS, max_size=N_STEPS),
+    st.lists(st.floats(15.0, 29.0), min_size=N_STEPS, max_size=N_STEPS),
+    st.lists(st.floats(30.0, 70.0), min_size=N_STEPS, max_size=N_STEPS),
+    st.lists(st.booleans(), min_size=N_STEPS, max_size=N_STEPS),
+)
+
+
+def as_arrays(episode):
+    activity, temperature, humidity, valid = episode
+    return (
+        np.asarray(activity, np.int32),
+        np.asarray(temperature, np.float32),
+        np.asarray(humidity, np.float32),
+        np.asarray(valid, bool),
+    )
+
+
+@pytest.mark.parametrize("likelihood", ["plugin", "conjugate"])
+@PROPERTY_SETTINGS
+@given(episode=episode_strategy, order=st.permutations(range(N_STEPS)))
+def test_belief_is_a_distribution_independent_of_order(
+    pool_12d, run_filter, likelihood, episode, order
+):
+    config = FilterConfig(likelihood=likelihood)
+    params = filter_params(pool_12d, config)
+    arrays = as_arrays(episode)
+    _, beliefs = run_filter(params, *arrays, config)
+    beliefs = np.asarray(beliefs)
+    assert np.all(beliefs >= 0)
+    np.testing.assert_allclose(beliefs.sum(-1), 1.0, atol=1e-5)  # float32 normalisation
+    permuted = tuple(a[np.asarray(order)] for a in arrays)
+    _, permuted_beliefs = run_filter(params, *permuted, config)
+    # products of the same factors in another order: float32 rounding only
+    np.testing.assert_allclose(np.asarray(permuted_beliefs[-1]), beliefs[-1], atol=1e-4)
+
+
+@pytest.mark.parametrize("likelihood", ["plugin", "conjugate"])
+@PROPERTY_SETTINGS
+@given(episode=episode_strategy, spoil=st.lists(st.booleans(), min_size=N_STEPS, max_size=N_STEPS))
+def test_masked_and_nan_observations_change_nothing(
+    pool_12d, run_filter, likelihood, episode, spoil
+):
+    """Invalid steps, and valid steps reading NaN, leave the belief and moments as they were."""
+    config = FilterConfig(likelihood=likelihood)
+    params = filter_params(pool_12d, config)
+    activity, temperature, humidity, valid = as_arrays(episode)
+    spoil = np.asarray(spoil)
+    reference, _ = run_filter(params, activity, temperature, humidity, valid & ~spoil, config)
+    # the same episode where spoiled valid steps read NaN and spoiled invalid steps read garbage
+    nan_temperature = np.where(spoil & valid, np.nan, temperature).astype(np.float32)
+    garbage_humidity = np.where(spoil & ~valid, 1e6, humidity).astype(np.float32)
+    spoiled, _ = run_filter(params, activity, nan_temperature, garbage_humidity, valid, config)
+    for got, want in zip(jax.tree.leaves(spoiled), jax.tree.leaves(reference), strict=True):
+        np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
+
+
+def test_single_invalid_step_is_identity(pool_12d):
+    config = FilterConfig()
+    params = filter_params(pool_12d, config)
+    state = update_belief(init_belief(2), params, 0, 25.0, 50.0, True, config)
+    for temperature, valid in ((24.0, False), (np.nan, True)):
+        after = update_belief(state, params, 1, temperature, 50.0, valid, config)
+        for got, want in zip(jax.tree.leaves(after), jax.tree.leaves(state), strict=True):
+            np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
+
+
+def test_init_belief_prior_and_excluded_slots():
+    state = init_belief(jnp.log(jnp.array([2.0, 6.0, 0.0])))
+    np.testing.assert_allclose(
+        np.asarray(belief_probabilities(state)), [0.25, 0.75, 0.0], atol=1e-7
+    )
+    uniform = init_belief(4, n_activities=1)
+    np.testing.assert_allclose(np.asarray(belief_probabilities(uniform)), 0.25, atol=1e-7)
+    assert uniform.moments.count.shape == (1,)
+
+
+def test_excluded_slot_stays_excluded(pool_12d):
+    params = filter_params(pool_12d)
+    state = init_belief(jnp.array([0.0, -jnp.inf]))
+    state = update_belief(state, params, 0, 25.0, 52.0, True)
+    np.testing.assert_array_equal(np.asarray(belief_probabilities(state)), [1.0, 0.0])
+
+
+@pytest.mark.parametrize("likelihood", ["plugin", "conjugate"])
+def test_vmap_over_ten_thousand_homes(pool_12d, likelihood):
+    n_homes = 10_000
+    config = FilterConfig(likelihood=likelihood)
+    params = filter_params(pool_12d, config)
+    states = jax.vmap(lambda _: init_belief(2))(jnp.arange(n_homes))
+    key_temperature, key_humidity = jax.random.split(jax.random.key(0))
+    step = jax.jit(jax.vmap(update_belief, in_axes=(0, None, 0, 0, 0, 0, None)), static_argnums=6)
+    states = step(
+        states,
+        params,
+        jnp.arange(n_homes) % 3,
+        24.0 + jax.random.normal(key_temperature, (n_homes,)),
+        50.0 + jax.random.normal(key_humidity, (n_homes,)),
+        jnp.ones(n_homes, bool),
+        config,
+    )
+    assert states.log_belief.shape == (n_homes, 2)
+    assert states.moments.mean.shape == (n_homes, 3, 2)
+    assert bool(jnp.all(jnp.isfinite(states.log_belief)))
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("likelihood", "student"),
+        ("std_floor", (0.5, 0.0)),
+        ("pseudo_count", -1.0),
+        ("std_floor", (1.0,)),
+    ],
+)
+def test_filter_config_errors(field, value):
+    with pytest.raises(ValueError, match=field):
+        FilterConfig(**{field: value})
