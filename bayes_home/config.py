@@ -188,9 +188,7 @@ class TrainingConfig:
             if not 0 <= value < 1:
                 _fail("training", name, value, "a discount in [0, 1)")
         if not 0 <= self.discount_activity_setting <= 1:
-            _fail(
-                "training", "discount_activity_setting", self.discount_activity_setting, "[0, 1]"
-            )
+            _fail("training", "discount_activity_setting", self.discount_activity_setting, "[0, 1]")
         if not 0 <= self.exploration_min <= 1:
             _fail("training", "exploration_min", self.exploration_min, "a probability in [0, 1]")
         if not (isinstance(self.chunk_episodes, int) and self.chunk_episodes >= 1):

@@ -1,4 +1,4 @@
-"""The simulated home as a functional JAX environment, with the occupant's hierarchical policy inside.
+"""The simulated home as a functional JAX environment, the occupant's hierarchical policy inside.
 
 One environment step is one primitive action of the occupant (SPEC §1). At every step the smart
 home system (SHS) acts first, from its observation (activity, T, H); then the occupant acts on the
@@ -18,8 +18,8 @@ Design choices, all documented in the README:
 - ``leave`` ends the activity level's episode (its target is the cost alone); ``continue`` at
   t = 39 is terminal for the activity level.
 - The TH-setting option lasts one primitive. Its value target is its cost (the occupant's effort,
-  optionally shaped by the PMV improvement) plus the discounted value of the activity state it
-  returns to; without that bootstrap, a one-primitive option could not learn which way is comfortable.
+  optionally shaped by the PMV improvement) plus the discounted change of the activity level's
+  value it brings about; its own state has no progress t, so the change, not the value, is shared.
 
 The same transition serves training (``learning=True`` updates the Q-tables) and frozen
 simulation. Q-tables carry a leading occupant axis; the state says which occupant is home, so
@@ -35,7 +35,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from bayes_home.comfort import comfort_penalty, pmv_grid
-from bayes_home.config import ACTIVITY_LENGTH, N_ACTIVITIES, HomeConfig, OccupantSpec, TrainingConfig
+from bayes_home.config import (
+    ACTIVITY_LENGTH,
+    N_ACTIVITIES,
+    HomeConfig,
+    OccupantSpec,
+    TrainingConfig,
+)
 from bayes_home.schedules import activity_rewards, leave_costs
 
 __all__ = [
@@ -55,7 +61,7 @@ __all__ = [
     "initial_tables",
 ]
 
-# Occupant primitive actions (index = code). TH primitives share their codes with the SHS's, shifted by 2.
+# Occupant primitives (index = code); TH primitives have the SHS's codes shifted by 2.
 OCCUPANT_ACTIONS = ("continue", "leave", "incT", "decT", "incH", "decH")
 # SHS actions (SPEC §4); the first four change TH like the occupant's, "none" leaves it.
 SHS_ACTIONS = ("incT", "decT", "incH", "decH", "none")
@@ -63,7 +69,9 @@ SHS_NONE = 4
 ACTIVITY_ACTIONS = ("continue", "leave", "setTH")  # activity-level actions of the occupant
 CONTINUE, LEAVE, SET_TH = 0, 1, 2
 N_TH_ACTIONS = 4
-_TEMPERATURE_MOVE = jnp.array([1, -1, 0, 0, 0], dtype=jnp.int32)  # per TH action code, in grid steps
+_TEMPERATURE_MOVE = jnp.array(
+    [1, -1, 0, 0, 0], dtype=jnp.int32
+)  # per TH action code, in grid steps
 _HUMIDITY_MOVE = jnp.array([0, 0, 1, -1, 0], dtype=jnp.int32)
 
 
@@ -150,7 +158,8 @@ class Home(NamedTuple):
     """The environment's pure functions, configuration bound at build time."""
 
     reset: object  # (key, params, occupant, epsilon=0.0) -> (Observation, HomeState)
-    step: object  # (key, state, shs_action, params, epsilon=0.0) -> (obs, state, shs_reward, done, record)
+    step: object  # (key, state, shs_action, params, epsilon=0.0)
+    #              -> (obs, state, shs_reward, done, record)
     transition: object  # (key, state, shs_action, params, epsilon, alpha, learning)
     #                    -> (state, tables, record, experience)
     learn: object  # (tables, experience, pmv, alpha) -> tables
@@ -242,7 +251,9 @@ def _epsilon_greedy(key, q, epsilon, allowed=None):
 
 def _move(temperature_index, humidity_index, th_action, n_temperatures, n_humidities):
     """Apply a TH action code (incT, decT, incH, decH, none) on the grid, clamped at its ends."""
-    temperature_index = jnp.clip(temperature_index + _TEMPERATURE_MOVE[th_action], 0, n_temperatures - 1)
+    temperature_index = jnp.clip(
+        temperature_index + _TEMPERATURE_MOVE[th_action], 0, n_temperatures - 1
+    )
     humidity_index = jnp.clip(humidity_index + _HUMIDITY_MOVE[th_action], 0, n_humidities - 1)
     return temperature_index, humidity_index
 

@@ -1,17 +1,16 @@
 """Hierarchical Q-learning occupants: training alone in the home, frozen rollouts, storage.
 
 Training follows SPEC §3: ``lax.scan`` over episodes (and over the steps of each), ``vmap`` over
-occupants, with the authors' decaying schedules α_x = α_0·exp(−6x/N) and
-ε_x = max(ε_min, exp(−5.5x/(N − 30))). Episodes run in compiled chunks so that a progress bar can
-tick between them. A trained set of occupants is frozen (greedy) and saved with the config that
-made it.
+occupants, with decaying schedules α_x = α_0·exp(−c·x/N) (the authors' c = 6; tuned default
+c = 2, ``TrainingConfig.learning_rate_decay``) and ε_x = max(ε_min, exp(−5.5x/(N − 30))).
+Episodes run in compiled chunks so that a progress bar can tick between them. A trained set
+of occupants is frozen (greedy) and saved with the config that made it.
 """
 
 from __future__ import annotations
 
+import io
 import json
-import os
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
@@ -20,8 +19,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bayes_home.config import HomeConfig, OccupantSpec, SimulationConfig, TrainingConfig
+from bayes_home.config import HomeConfig, SimulationConfig, TrainingConfig
 from bayes_home.home import SHS_NONE, HomeParams, OccupantTables, StepRecord, home_params, make_home
+from inference.files import atomic_write
 
 __all__ = [
     "EpisodeMetrics",
@@ -29,6 +29,7 @@ __all__ = [
     "episode_metrics",
     "load_occupants",
     "make_rollout",
+    "make_train_chunk",
     "save_occupants",
     "schedule",
     "train_occupants",
@@ -68,7 +69,9 @@ def schedule(training: TrainingConfig, episode) -> tuple[jax.Array, jax.Array]:
     n = training.episodes
     alpha = training.learning_rate * jnp.exp(-training.learning_rate_decay * x / n)
     horizon = max(n - training.exploration_offset, 1)
-    epsilon = jnp.maximum(training.exploration_min, jnp.exp(-training.exploration_decay * x / horizon))
+    epsilon = jnp.maximum(
+        training.exploration_min, jnp.exp(-training.exploration_decay * x / horizon)
+    )
     return alpha, epsilon
 
 
@@ -86,8 +89,8 @@ def _single_occupant_tables(tables: OccupantTables) -> OccupantTables:
     return jax.tree.map(lambda table: table[None], tables)
 
 
-def _make_train_chunk(config: SimulationConfig) -> Callable:
-    """A jitted function training every occupant for one chunk of episodes, vmapped over occupants."""
+def make_train_chunk(config: SimulationConfig) -> Callable:
+    """A jitted function training every occupant (vmapped) for one chunk of episodes."""
     home, training = config.home, config.training
     env = make_home(home, training)
 
@@ -152,7 +155,7 @@ def train_occupants(
     training = config.training
     params = home_params(config.occupants, config.home, training=training)
     n = len(config.occupants)
-    chunk = _make_train_chunk(config)
+    chunk = make_train_chunk(config)
     tables = params.tables
     keys = jax.random.split(jax.random.key(seed), n)
     metrics, done = [], 0
@@ -191,24 +194,14 @@ def make_rollout(home: HomeConfig, training: TrainingConfig | None = None) -> Ca
     return rollout
 
 
-def _atomic_write(path: Path, write: Callable) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            write(stream)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-
-
 def save_occupants(path: str | Path, trained: TrainedOccupants) -> None:
     """Save trained occupants (Q-tables, training curves, config, seed) as one .npz file."""
     arrays = {f"tables_{name}": np.asarray(v) for name, v in trained.tables._asdict().items()}
     arrays |= {f"metrics_{n}": np.asarray(v) for n, v in trained.training_metrics._asdict().items()}
     meta = json.dumps({"config": trained.config.to_dict(), "seed": trained.seed})
-    _atomic_write(Path(path), lambda stream: np.savez_compressed(stream, meta=meta, **arrays))
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, meta=meta, **arrays)
+    atomic_write(path, buffer.getvalue())
 
 
 def load_occupants(path: str | Path, expected: SimulationConfig | None = None) -> TrainedOccupants:
@@ -227,4 +220,6 @@ def load_occupants(path: str | Path, expected: SimulationConfig | None = None) -
             f"{path}: these occupants were trained with another configuration; "
             "train them again or pass the file that matches"
         )
-    return TrainedOccupants(config=config, seed=int(meta["seed"]), tables=tables, training_metrics=metrics)
+    return TrainedOccupants(
+        config=config, seed=int(meta["seed"]), tables=tables, training_metrics=metrics
+    )

@@ -18,6 +18,7 @@ temperature, jittered per chain): started from the prior, a two-occupant chain c
 mode where one occupant explains every episode and the other sits unused at its prior.
 """
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -25,13 +26,13 @@ from typing import NamedTuple
 import arviz
 import jax
 import jax.numpy as jnp
-import matplotlib
 import numpy as np
 import numpyro
 import pandas as pd
 import xarray as xr
 from jax import Array
-from jax.scipy.special import log_softmax
+from jax.scipy.special import log_softmax, logsumexp
+from matplotlib.figure import Figure
 from numpyro.infer import MCMC, NUTS
 from numpyro.infer.util import unconstrain_fn
 
@@ -45,9 +46,6 @@ from models import (
     occupant_model,
 )
 
-matplotlib.use("Agg")  # files only, no display
-import matplotlib.pyplot as plt  # noqa: E402
-
 __all__ = [
     "CHAIN_METHODS",
     "CI_PROB",
@@ -60,6 +58,8 @@ __all__ = [
     "fit_nuts",
     "identity_log_posterior",
     "initial_preferences",
+    "marginal_episode_log_likelihood",
+    "occupant_log_likelihoods",
     "plot_posterior",
     "plot_ppc",
     "plot_trace",
@@ -178,12 +178,12 @@ def _site_values(preferences: Preferences) -> dict[str, np.ndarray]:
 
 
 def _chain_initial_params(
-    key: Array, start: Preferences, model_kwargs: dict, num_chains: int, prior: PreferencePrior
+    key: Array, start: Preferences, model, episodes: EpisodeBatch, config: NutsConfig
 ) -> dict[str, Array]:
     """Unconstrained starting points, one jittered copy of ``start`` per chain (leading axis)."""
-    floor = np.asarray(prior.std_floor)
+    floor = np.asarray(config.prior.std_floor)
     per_chain = []
-    for chain_key in jax.random.split(key, num_chains):
+    for chain_key in jax.random.split(key, config.num_chains):
         key_mean, key_std = jax.random.split(chain_key)
         std = np.asarray(start.std)
         noise_mean = np.asarray(jax.random.normal(key_mean, std.shape))
@@ -192,7 +192,7 @@ def _chain_initial_params(
         jittered_std = np.maximum(std * np.exp(_INIT_JITTER * noise_std), 1.05 * floor)
         order = np.argsort(mean[:, 0, 0], kind="stable")
         values = _site_values(Preferences(mean=mean[order], std=jittered_std[order]))
-        per_chain.append(unconstrain_fn(occupant_model, (), model_kwargs, values))
+        per_chain.append(unconstrain_fn(model, (episodes,), {}, values))
     return jax.tree.map(lambda *arrays: jnp.stack(arrays), *per_chain)
 
 
@@ -209,8 +209,10 @@ def fit_nuts(
     an episode without valid observations.
     """
     _check_episodes(episodes, n_occupants)
-    model_kwargs = dict(
-        episodes=episodes,
+    # Only the episodes are traced arguments (jit_model_args): a refit on other data of the same
+    # shape reuses the compiled sampler (and JAX's persistent compilation cache, if enabled).
+    model = functools.partial(
+        occupant_model,
         n_occupants=n_occupants,
         n_activities=n_activities,
         prior=config.prior,
@@ -219,18 +221,17 @@ def fit_nuts(
     )
     key_init, key_run = jax.random.split(key)
     start = initial_preferences(episodes, n_occupants, n_activities, config.prior)
-    init_params = _chain_initial_params(
-        key_init, start, model_kwargs, config.num_chains, config.prior
-    )
+    init_params = _chain_initial_params(key_init, start, model, episodes, config)
     mcmc = MCMC(
-        NUTS(occupant_model, target_accept_prob=config.target_accept_prob),
+        NUTS(model, target_accept_prob=config.target_accept_prob),
         num_warmup=config.num_warmup,
         num_samples=config.num_draws,
         num_chains=config.num_chains,
         chain_method=config.chain_method,
         progress_bar=config.progress_bar,
+        jit_model_args=True,
     )
-    mcmc.run(key_run, init_params=init_params, **model_kwargs)
+    mcmc.run(key_run, episodes, init_params=init_params)
     return mcmc
 
 
@@ -248,11 +249,17 @@ def posterior_preferences(tree: xr.DataTree) -> Preferences:
     return Preferences(mean=stacked("mean"), std=stacked("std"))
 
 
-def identity_log_posterior(preferences: Preferences, episodes: EpisodeBatch) -> Array:
-    """Log posterior of each episode's identity by enumeration, uniform prior on occupants.
+@jax.jit
+def _draw_log_likelihoods(flat: Preferences, episodes: EpisodeBatch) -> Array:
+    """``episode_log_likelihood`` for each of the flattened draws, (n_draws, n_episodes, N)."""
+    return jax.vmap(episode_log_likelihood, in_axes=(0, None))(flat, episodes)
+
+
+def occupant_log_likelihoods(preferences: Preferences, episodes: EpisodeBatch) -> Array:
+    """Log-likelihood of each episode under each occupant, per posterior draw.
 
     ``preferences`` arrays (*draws, n_occupants, n_activities, 2); returns
-    (*draws, n_episodes, n_occupants), log-softmax over occupants of the episodes' likelihoods.
+    (*draws, n_episodes, n_occupants), the model's ``episode_log_likelihood`` at every draw.
     """
     mean = jnp.asarray(preferences.mean)
     std = jnp.asarray(preferences.std)
@@ -260,9 +267,21 @@ def identity_log_posterior(preferences: Preferences, episodes: EpisodeBatch) -> 
     flat = Preferences(
         mean=mean.reshape(-1, *mean.shape[-3:]), std=std.reshape(-1, *std.shape[-3:])
     )
-    log_likelihood = jax.vmap(lambda draw: episode_log_likelihood(draw, episodes))(flat)
-    log_posterior = log_softmax(log_likelihood, axis=-1)  # uniform pi cancels
-    return log_posterior.reshape(*draw_shape, *log_posterior.shape[-2:])
+    log_likelihood = _draw_log_likelihoods(flat, episodes)
+    return log_likelihood.reshape(*draw_shape, *log_likelihood.shape[-2:])
+
+
+def identity_log_posterior(occupant_log_likelihood: Array) -> Array:
+    """Log posterior of each episode's identity by enumeration, uniform prior on occupants:
+    the log-softmax over the last axis (occupants) of ``occupant_log_likelihoods``."""
+    return log_softmax(occupant_log_likelihood, axis=-1)  # a uniform pi cancels
+
+
+def marginal_episode_log_likelihood(occupant_log_likelihood: Array) -> Array:
+    """The model's per-episode factor ``logsumexp_i(log pi_i + log p(episode | i))`` with a
+    uniform ``pi``, from ``occupant_log_likelihoods``: the pointwise unit of LOO."""
+    n_occupants = occupant_log_likelihood.shape[-1]
+    return logsumexp(occupant_log_likelihood, axis=-1) - jnp.log(n_occupants)
 
 
 def to_datatree(
@@ -284,9 +303,9 @@ def to_datatree(
     dims["temperature_mean_rest"] = ["occupant", "activity_rest"]
     dims["episode_log_likelihood"] = ["episode"]
     coords["activity_rest"] = activity_coords[1:]
-    tree = arviz.from_numpyro(mcmc, log_likelihood=True, coords=coords, dims=dims)
-    preferences = posterior_preferences(tree)
-    identity = np.exp(np.asarray(identity_log_posterior(preferences, episodes)))
+    tree = arviz.from_numpyro(mcmc, coords=coords, dims=dims)
+    per_occupant = occupant_log_likelihoods(posterior_preferences(tree), episodes)
+    identity = np.exp(np.asarray(identity_log_posterior(per_occupant)))
     posterior = tree["posterior"].to_dataset()
     posterior[IDENTITY_VARIABLE] = xr.DataArray(
         identity,
@@ -295,6 +314,20 @@ def to_datatree(
         attrs={"description": "posterior probability of each episode's occupant, per draw"},
     )
     tree["posterior"] = xr.DataTree(posterior)
+    log_likelihood = xr.Dataset(
+        {
+            "episode_log_likelihood": (
+                ("chain", "draw", "episode"),
+                np.asarray(marginal_episode_log_likelihood(per_occupant)),
+            )
+        },
+        coords={
+            "chain": posterior["chain"],
+            "draw": posterior["draw"],
+            "episode": coords["episode"],
+        },
+    )
+    tree["log_likelihood"] = xr.DataTree(log_likelihood)
     mask = np.asarray(episodes.mask)
     observed = xr.Dataset(
         {
@@ -355,10 +388,7 @@ def _posterior_replicates(
     randomly chosen draws, ``z`` from its enumerated posterior, readings from the model."""
     preferences = posterior_preferences(tree)
     flat = Preferences(*(part.reshape(-1, *part.shape[2:]) for part in preferences))
-    identity = tree["posterior"][IDENTITY_VARIABLE].transpose(
-        "chain", "draw", "episode", "occupant"
-    )
-    log_identity = np.log(identity.values.reshape(-1, *identity.shape[2:]))
+    log_identity = identity_log_posterior(occupant_log_likelihoods(flat, episodes))
     key_draws, key_replicate = jax.random.split(key)
     n_draws = flat.mean.shape[0]
     chosen = jax.random.choice(key_draws, n_draws, (min(num_replicates, n_draws),), replace=False)
@@ -375,22 +405,22 @@ def _posterior_replicates(
     return np.asarray(temperature), np.asarray(humidity)
 
 
-def _save_plot_collection(collection, title: str) -> matplotlib.figure.Figure:
+def _figure_of(collection, title: str) -> Figure:
     """The matplotlib figure of an arviz-plots PlotCollection, titled."""
     figure = collection.viz["figure"].item()
     figure.suptitle(title)
     return figure
 
 
-def plot_trace(tree: xr.DataTree) -> matplotlib.figure.Figure:
+def plot_trace(tree: xr.DataTree) -> Figure:
     """Trace and marginal density per chain of every preference variable."""
     collection = arviz.plot_trace_dist(
         tree, var_names=list(PREFERENCE_VARIABLES), backend="matplotlib"
     )
-    return _save_plot_collection(collection, "NUTS traces (one line per chain)")
+    return _figure_of(collection, "NUTS traces (one line per chain)")
 
 
-def plot_posterior(tree: xr.DataTree, ci_prob: float = CI_PROB) -> matplotlib.figure.Figure:
+def plot_posterior(tree: xr.DataTree, ci_prob: float = CI_PROB) -> Figure:
     """Marginal posterior of every preference parameter with its HDI and mean."""
     collection = arviz.plot_dist(
         tree,
@@ -399,13 +429,15 @@ def plot_posterior(tree: xr.DataTree, ci_prob: float = CI_PROB) -> matplotlib.fi
         ci_prob=ci_prob,
         point_estimate="mean",
         backend="matplotlib",
+        col_wrap=6,
+        figure_kwargs={"figsize": (18, 15)},
     )
-    return _save_plot_collection(collection, f"Posterior of the preferences ({ci_prob:.0%} HDI)")
+    return _figure_of(collection, f"Posterior of the preferences ({ci_prob:.0%} HDI)")
 
 
 def plot_ppc(
     key: Array, tree: xr.DataTree, episodes: EpisodeBatch, num_replicates: int = _PPC_REPLICATES
-) -> matplotlib.figure.Figure:
+) -> Figure:
     """Posterior predictive check: empirical CDFs of the valid readings per activity, observed
     (black) against ``num_replicates`` replications from the posterior (thin blue)."""
     temperature, humidity = _posterior_replicates(key, tree, episodes, num_replicates)
@@ -418,9 +450,8 @@ def plot_ppc(
     replicated = {"temperature": temperature, "humidity": humidity}
     units = {"temperature": "temperature (°C)", "humidity": "humidity (%RH)"}
     n_activities = int(activity[mask].max()) + 1
-    figure, axes = plt.subplots(
-        2, n_activities, figsize=(4 * n_activities, 6), squeeze=False, constrained_layout=True
-    )
+    figure = Figure(figsize=(4 * n_activities, 6), layout="constrained")
+    axes = figure.subplots(2, n_activities, squeeze=False)
     for row, variable in enumerate(("temperature", "humidity")):
         for k in range(n_activities):
             selected = mask & (activity == k)

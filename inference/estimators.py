@@ -1,9 +1,8 @@
 """Preference estimators: running moments (the paper's mu_e, sigma_e), the conjugate NIG update,
 the paper's moving-average pool update and the offline fit of a pool from labelled episodes."""
 
-from typing import NamedTuple
-
 from functools import partial
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp

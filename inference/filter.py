@@ -19,9 +19,8 @@ likelihood needs them and end-of-episode rules read them.
 """
 
 from dataclasses import dataclass, field
-from typing import NamedTuple
-
 from functools import partial
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp

@@ -4,9 +4,8 @@ Both return a ``NoveltyDecision``: the decision, a continuous score (larger = mo
 for ROC curves over the threshold) and the closest known occupant.
 """
 
-from typing import NamedTuple
-
 from functools import partial
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp

@@ -339,7 +339,7 @@ def occupant_model(
     """numpyro model of preferences, episode identities and TH observations.
 
     - Preferences: sampled (``_sample_preferences`` sites) unless ``preferences`` is given, then
-      fixed (plug-in).
+      fixed (plug-in; their shape then sets the number of activities).
     - Identity: plate ``episodes``; ``z ~ Categorical(identity_probs)`` (uniform by default),
       site ``z`` of shape (n_episodes,). With ``marginalize_identity`` the site ``z`` is replaced by
       the factor ``episode_log_likelihood`` = ``logsumexp_i(log pi_i + log p(episode | i))``, shape
@@ -369,7 +369,7 @@ def occupant_model(
         z = numpyro.sample("z", dist.Categorical(probs=identity_probs))
         mask = episodes.mask & jnp.isfinite(episodes.temperature) & jnp.isfinite(episodes.humidity)
         readings = _observations(episodes.temperature, episodes.humidity, mask)
-        rows = activity_index(episodes.activity, n_activities)
+        rows = activity_index(episodes.activity, preferences.mean.shape[-2])
         mean = preferences.mean[z[:, None], rows]  # (n_episodes, n_steps, 2)
         std = preferences.std[z[:, None], rows]
         for v, name in enumerate(("temperature", "humidity")):

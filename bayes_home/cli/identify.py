@@ -23,11 +23,11 @@ from inference import (
     moments_to_preferences,
     save_pool,
 )
+from inference.diagnostics import REPRESENTATIONS
 from models import EpisodeBatch
 
 __all__ = [
     "BAYES_THRESHOLD",
-    "REPRESENTATIONS",
     "RULES",
     "EpisodeIdentification",
     "add_parser",
@@ -38,7 +38,6 @@ __all__ = [
 ]
 
 RULES = ("bayes", "jsd")
-REPRESENTATIONS = {"12d": 3, "4d": 1}  # preference rows: one per activity, or one shared
 BAYES_THRESHOLD = 0.5  # [choice] declare "new" when P(new | episode) exceeds one half
 
 _POOL_HELP = """\
@@ -157,16 +156,17 @@ def _print_table(pool: Pool, episode_ids, labels, result: EpisodeIdentification,
     """Human-readable table, one line per episode, then the accuracy when labels are known."""
     name_width = max(len(name) for name in pool.names)
     belief_width = max(name_width, 6)
+    label_width = max(len(label) for label in (labels or ("logged",)) + ("logged",))
     header = ["episode"]
     if labels is not None:
-        header.append(f"{'logged':>{name_width}}")
+        header.append(f"{'logged':>{label_width}}")
     header += [f"{'P(' + name + ')':>{belief_width + 3}}" for name in pool.names]
     header += [f"{'identified':>{max(name_width, 10)}}", "new", f"{rule + ' score':>10}"]
     print("  ".join(header))
     for i, episode in enumerate(episode_ids):
         row = [f"{int(episode):>7}"]
         if labels is not None:
-            row.append(f"{labels[i]:>{name_width}}")
+            row.append(f"{labels[i]:>{label_width}}")
         row += [f"{p:>{belief_width + 3}.4f}" for p in result.belief[i]]
         row += [
             f"{pool.names[result.identified[i]]:>{max(name_width, 10)}}",
@@ -213,9 +213,7 @@ def run_identify(args: argparse.Namespace) -> int:
 def fit_pool(episodes: EpisodeBatch, labels: tuple[str, ...], representation: str = "12d") -> Pool:
     """The pool of the labelled episodes' occupants (names sorted), 12d or 4d."""
     if representation not in REPRESENTATIONS:
-        raise ValueError(
-            f"representation={representation!r}: allowed {', '.join(REPRESENTATIONS)}"
-        )
+        raise ValueError(f"representation={representation!r}: allowed {', '.join(REPRESENTATIONS)}")
     names = tuple(sorted(set(labels)))
     indices = np.array([names.index(label) for label in labels], dtype=np.int32)
     preferences = fit_preferences(

@@ -11,12 +11,13 @@ def sample_episode(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(activity, temperature, humidity, valid) of one synthetic episode of ``occupant``.
 
-    Activities cycle through the pool's activities in blocks; about 20% of steps are invalid.
+    Activities 0, 1, 2 follow each other in blocks (a 4d pool uses its single row for all);
+    about 20% of steps are invalid.
     """
-    n_activities = preferences.mean.shape[1]
-    activity = np.repeat(np.arange(3), -(-n_steps // 3))[:n_steps] % n_activities
-    mean = np.asarray(preferences.mean)[occupant, activity]
-    std = np.asarray(preferences.std)[occupant, activity]
+    activity = np.repeat(np.arange(3), -(-n_steps // 3))[:n_steps]
+    rows = activity if preferences.mean.shape[1] > 1 else np.zeros_like(activity)
+    mean = np.asarray(preferences.mean)[occupant, rows]
+    std = np.asarray(preferences.std)[occupant, rows]
     readings = rng.normal(mean, std)
     valid = rng.random(n_steps) > 0.2
     return activity.astype(np.int32), readings[:, 0], readings[:, 1], valid

@@ -1,0 +1,167 @@
+"""``bayes-home bench``: throughput of the simulation and of the belief filter.
+
+Every figure is a median over repeats of a compiled call, timed with ``block_until_ready``;
+compile time is measured apart, on the first call.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+DESCRIPTION = """\
+Print throughput figures measured on this machine:
+  - occupant training episodes per second (independent learners, vmapped), for 1, 64, 1024 homes;
+  - frozen-occupant episodes per second (no SHS, vmapped homes), for 1, 64, 1024 homes;
+  - belief-filter updates per second, vmapped over 10,000 homes.
+Compile time is reported apart from run time. Medians over --repeats runs.
+"""
+
+
+def add_parser(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "bench",
+        help="print simulation and belief-filter throughput",
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--homes", type=int, nargs="+", default=[1, 64, 1024], help="parallel homes to measure"
+    )
+    parser.add_argument(
+        "--filter-homes", type=int, default=10_000, help="homes for the belief-filter benchmark"
+    )
+    parser.add_argument("--repeats", type=int, default=5, help="timed runs per figure (median)")
+    parser.add_argument("--skip-training", action="store_true", help="measure frozen runs only")
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    parser.set_defaults(run=run)
+
+
+def _timed(function, repeats: int) -> tuple[float, float]:
+    """(first-call seconds including compile, median seconds of the next ``repeats`` calls)."""
+    import jax
+
+    start = time.perf_counter()
+    jax.block_until_ready(function())
+    first = time.perf_counter() - start
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(function())
+        times.append(time.perf_counter() - start)
+    median = statistics.median(times)
+    return first - median, median
+
+
+def _frozen(homes: int, repeats: int) -> dict:
+    import jax
+    import jax.numpy as jnp
+
+    from bayes_home.config import OccupantSpec, SimulationConfig
+    from bayes_home.home import home_params
+    from bayes_home.occupants import make_rollout
+
+    config = SimulationConfig(occupants=tuple(OccupantSpec.paper(n) for n in "abcde"))
+    params = home_params(config.occupants, config.home, training=config.training)
+    rollout = jax.jit(jax.vmap(make_rollout(config.home, config.training), (0, None, 0)))
+    keys = jax.random.split(jax.random.key(0), homes)
+    occupants = jnp.arange(homes) % len(config.occupants)
+    compile_s, run_s = _timed(lambda: rollout(keys, params, occupants).reward, repeats)
+    return {"homes": homes, "compile_s": compile_s, "episodes_per_s": homes / run_s}
+
+
+def _training(homes: int, repeats: int) -> dict:
+    import jax
+    import jax.numpy as jnp
+
+    from bayes_home.config import OccupantSpec, SimulationConfig
+    from bayes_home.home import home_params
+    from bayes_home.occupants import make_train_chunk
+
+    config = SimulationConfig(occupants=(OccupantSpec.paper("a"),))
+    single = home_params(config.occupants, config.home, training=config.training)
+    params = single._replace(
+        pmv=jnp.repeat(single.pmv, homes, 0),
+        penalty=jnp.repeat(single.penalty, homes, 0),
+        tables=jax.tree.map(lambda table: jnp.repeat(table, homes, 0), single.tables),
+    )
+    chunk = make_train_chunk(config)
+    keys = jax.random.split(jax.random.key(0), homes)
+    episodes = config.training.chunk_episodes
+    compile_s, run_s = _timed(lambda: chunk(keys, params.tables, params, 0)[1].reward, repeats)
+    return {"homes": homes, "compile_s": compile_s, "episodes_per_s": homes * episodes / run_s}
+
+
+def _belief_filter(homes: int, repeats: int) -> dict:
+    import jax
+    import jax.numpy as jnp
+
+    from inference.filter import FilterConfig, filter_params, init_belief, update_belief
+    from models.preferences import Preferences
+
+    n_occupants, steps = 5, 100
+    key_mean, key_obs = jax.random.split(jax.random.key(0))
+    mean = jnp.stack(
+        [
+            22.0 + 3.0 * jax.random.normal(key_mean, (n_occupants, 3)),
+            jnp.full((n_occupants, 3), 50.0),
+        ],
+        axis=-1,
+    )
+    params = filter_params(Preferences(mean=mean, std=jnp.ones_like(mean)))
+    config = FilterConfig()
+    activity = jax.random.randint(key_obs, (steps, homes), 0, 3)
+    temperature = 22.0 + jax.random.normal(key_obs, (steps, homes))
+    humidity = 50.0 + jax.random.normal(jax.random.fold_in(key_obs, 1), (steps, homes))
+    valid = jnp.ones((steps, homes), bool)
+    update = jax.vmap(lambda s, a, t, h, v: update_belief(s, params, a, t, h, v, config))
+    states = jax.vmap(lambda _: init_belief(n_occupants))(jnp.arange(homes))
+
+    @jax.jit
+    def run_steps(states):
+        def body(states, inputs):
+            return update(states, *inputs), None
+
+        return jax.lax.scan(body, states, (activity, temperature, humidity, valid))[0].log_belief
+
+    compile_s, run_s = _timed(lambda: run_steps(states), repeats)
+    return {"homes": homes, "compile_s": compile_s, "updates_per_s": homes * steps / run_s}
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.repeats < 1 or min(args.homes) < 1 or args.filter_homes < 1:
+        raise ValueError("--repeats, --homes and --filter-homes must be whole numbers ≥ 1")
+    results = {"frozen": [], "training": [], "belief_filter": None}
+    for homes in args.homes:
+        results["frozen"].append(_frozen(homes, args.repeats))
+        if not args.skip_training:
+            results["training"].append(_training(homes, max(1, args.repeats // 2)))
+    results["belief_filter"] = _belief_filter(args.filter_homes, args.repeats)
+    base = results["frozen"][0]["episodes_per_s"]
+    for row in results["frozen"]:
+        row["ratio_to_first"] = row["episodes_per_s"] / base
+    if args.json:
+        print(json.dumps(results, indent=2))
+        return 0
+    print("frozen occupants, no SHS (episodes of up to 140 steps)")
+    for row in results["frozen"]:
+        print(
+            f"  {row['homes']:>6} homes: {row['episodes_per_s']:>12,.0f} episodes/s "
+            f"(×{row['ratio_to_first']:.1f} vs {args.homes[0]} home), "
+            f"compile {row['compile_s']:.1f} s"
+        )
+    if results["training"]:
+        print("occupant training (independent learners)")
+        for row in results["training"]:
+            print(
+                f"  {row['homes']:>6} homes: {row['episodes_per_s']:>12,.0f} episodes/s, "
+                f"compile {row['compile_s']:.1f} s"
+            )
+    row = results["belief_filter"]
+    print(
+        f"belief filter: {row['updates_per_s']:,.0f} updates/s over {row['homes']:,} homes, "
+        f"compile {row['compile_s']:.1f} s"
+    )
+    return 0

@@ -1,0 +1,164 @@
+"""``bayes-home diagnose``: NUTS on a step log's episodes, ArviZ summaries, plots and LOO."""
+
+import argparse
+import os
+import tempfile
+from pathlib import Path
+
+import jax
+import matplotlib.pyplot as plt
+import pandas as pd
+
+from bayes_home.steplog import read_step_log, step_log_to_episodes
+from inference.diagnostics import (
+    CHAIN_METHODS,
+    CI_PROB,
+    NutsConfig,
+    plot_posterior,
+    plot_ppc,
+    plot_trace,
+    run_diagnostics,
+)
+
+__all__ = ["OUTPUT_FILES", "add_parser", "run_diagnose", "write_outputs"]
+
+OUTPUT_FILES = ("posterior.nc", "summary.csv", "trace.png", "posterior.png", "ppc.png", "loo.csv")
+
+_EPILOG = f"""\
+Writes into DIR (created if needed), all or nothing:
+  posterior.nc   ArviZ DataTree (NetCDF): posterior of the 12d preferences, the posterior
+                 probability of each episode's occupant ('identity_probability', by
+                 enumeration per draw), sample stats, per-episode log-likelihood, observations
+  summary.csv    mean, sd, {CI_PROB:.0%} HDI, ess_bulk, ess_tail, r_hat per parameter
+  trace.png      traces and per-chain densities
+  posterior.png  marginal posteriors with their HDI
+  ppc.png        posterior predictive check: observed vs replicated T and H per activity
+  loo.csv        PSIS-LOO over episodes: 12d (per-activity) against 4d (one preference) model
+
+The identities are unknown to the model (marginalised); occupants are ordered by their
+activity-0 mean temperature, so occupant 0 is the one preferring the coolest activity 0.
+The log is a step-log CSV; only episode, activity, temperature and humidity are needed.
+
+Example:
+  bayes-home diagnose log.csv --out diagnostics --chains 2 --draws 500 --warmup 500"""
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value}: must be an integer >= 1")
+    return value
+
+
+def write_outputs(result, key, episodes, out_dir: str | os.PathLike) -> list[Path]:
+    """Render every output, then move them into ``out_dir`` together.
+
+    Each file is first written to a temporary name inside ``out_dir``; only when all six exist
+    are they renamed (``os.replace``) to their final names. On an error the temporaries are
+    removed and no output file is created or replaced.
+    """
+    out_dir = Path(out_dir)
+    staged: dict[str, Path] = {}
+
+    def stage(name: str) -> Path:
+        handle, temporary = tempfile.mkstemp(dir=out_dir, prefix=f".{name}.", suffix=".tmp")
+        os.close(handle)
+        staged[name] = Path(temporary)
+        return staged[name]
+
+    figures = {
+        "trace.png": plot_trace(result.posterior),
+        "posterior.png": plot_posterior(result.posterior),
+        "ppc.png": plot_ppc(key, result.posterior, episodes),
+    }
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        result.posterior.to_netcdf(stage("posterior.nc"), engine="h5netcdf")
+        result.summary.to_csv(stage("summary.csv"), index_label="parameter")
+        result.loo.to_csv(stage("loo.csv"), index_label="model")
+        for name, figure in figures.items():
+            figure.savefig(stage(name), format="png", dpi=110)
+        for name, temporary in staged.items():
+            os.replace(temporary, out_dir / name)
+    except BaseException:
+        for temporary in staged.values():
+            temporary.unlink(missing_ok=True)
+        raise
+    finally:
+        for figure in figures.values():
+            plt.close(figure)
+    return [out_dir / name for name in OUTPUT_FILES]
+
+
+def run_diagnose(args: argparse.Namespace) -> int:
+    """``diagnose``: fit, summarise, plot and compare; print the summary."""
+    log = read_step_log(args.log)
+    episodes, episode_ids, labels = step_log_to_episodes(log)
+    n_occupants = args.occupants
+    if n_occupants is None:
+        if labels is None:
+            raise ValueError(
+                f"--occupants: required, the log {args.log} has no 'occupant' column to count "
+                "occupants from"
+            )
+        n_occupants = len(set(labels))
+    config = NutsConfig(
+        num_chains=args.chains,
+        num_draws=args.draws,
+        num_warmup=args.warmup,
+        chain_method=args.chain_method,
+        progress_bar=not args.no_progress,
+    )
+    key_fit, key_ppc = jax.random.split(jax.random.key(args.seed))
+    result = run_diagnostics(key_fit, episodes, episode_ids, n_occupants, config)
+    written = write_outputs(result, key_ppc, episodes, args.out)
+    with pd.option_context("display.width", 120, "display.max_rows", None):
+        print(result.summary.round(3).to_string())
+        print()
+        print(result.loo.round(2).to_string())
+    worst = float(result.summary["r_hat"].max())
+    verdict = "converged" if worst <= 1.01 else "NOT converged (r_hat > 1.01): run longer"
+    print(f"\nmax r_hat {worst:.4f}: {verdict}")
+    print(f"wrote {', '.join(str(path) for path in written)}")
+    return 0
+
+
+def add_parser(subparsers) -> None:
+    """Register the ``diagnose`` subcommand."""
+    parser = subparsers.add_parser(
+        "diagnose",
+        help="NUTS posterior of the occupants' preferences from a step log, with diagnostics",
+        description=(
+            "Fit the occupant model by NUTS to the logged episodes (who was home is unknown and "
+            "marginalised), then write ArviZ summaries (r_hat, ESS), trace, posterior and "
+            "posterior predictive plots, and a LOO comparison of per-activity (12d) against "
+            "per-episode (4d) preferences."
+        ),
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("log", metavar="LOG.csv", help="step log to diagnose")
+    parser.add_argument("--out", required=True, metavar="DIR", help="folder for the outputs")
+    parser.add_argument(
+        "--occupants",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="number of occupants (default: distinct names in the log's 'occupant' column)",
+    )
+    parser.add_argument("--chains", type=_positive_int, default=2, help="chains (default 2)")
+    parser.add_argument(
+        "--draws", type=_positive_int, default=500, help="kept draws per chain (default 500)"
+    )
+    parser.add_argument(
+        "--warmup", type=_positive_int, default=500, help="warm-up draws per chain (default 500)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
+    parser.add_argument(
+        "--chain-method",
+        choices=CHAIN_METHODS,
+        default="sequential",
+        help="run chains one after another (default, fastest on CPU) or vectorised",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.set_defaults(run=run_diagnose)

@@ -1,0 +1,180 @@
+"""``bayes-home simulate``: train (or load) occupants and run them alone in the home."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+from bayes_home.config import (
+    PAPER_OCCUPANT_MET,
+    OccupantSpec,
+    SimulationConfig,
+    TrainingConfig,
+    load_config,
+)
+
+DESCRIPTION = """\
+Train hierarchical-RL occupants alone in the home (or load them), then run each for a number of
+episodes without a smart home system, and report per occupant the mean ± sd episode reward
+(maximum 294), the TH-setting steps per episode, the episode length, and per activity the mean
+and sd of the temperature and humidity it settles on (its valid steps: continue or leave).
+
+The paper's occupants are a … e (met per activity: a 1.00/1.20/1.40, b 1.15/1.25/1.45,
+c 1.15/1.22/1.35, d 1.15/1.25/1.40, e 1.05/1.30/1.45). Define your own in a TOML file:
+
+    [[occupants]]
+    name = "guest"
+    met = [1.1, 1.3, 1.5]
+    clothing = 0.7
+    band = 0.5
+
+    [training]
+    episodes = 350
+"""
+
+EPILOG = """\
+examples:
+  bayes-home simulate --occupants a b --episodes 50
+  bayes-home simulate --occupants a b c d e --episodes 200 --json > summary.json
+  bayes-home simulate --occupants a --log steps.csv --occupants-file trained.npz
+  bayes-home simulate --config my_home.toml --band 0.5
+"""
+
+
+def add_parser(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "simulate",
+        help="train occupants and simulate them without an SHS",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--occupants",
+        nargs="+",
+        metavar="NAME",
+        help="occupants to simulate: the paper's letters a … e, or names from --config "
+        "(default: a b, or every occupant of --config)",
+    )
+    parser.add_argument(
+        "--config", type=Path, help="TOML file with [home], [training], [[occupants]]"
+    )
+    parser.add_argument(
+        "--episodes", type=int, default=50, help="simulated episodes per occupant (default 50)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of training and simulation")
+    parser.add_argument(
+        "--band",
+        type=float,
+        help="comfort band d, |PMV| ≤ d, for every occupant (paper: 0.25, 0.5)",
+    )
+    parser.add_argument(
+        "--training-episodes",
+        type=int,
+        help=f"training episodes per occupant (default {TrainingConfig().episodes})",
+    )
+    parser.add_argument(
+        "--occupants-file",
+        type=Path,
+        metavar="FILE.npz",
+        help="load trained occupants from FILE if it holds this configuration; "
+        "otherwise train them and save them there",
+    )
+    parser.add_argument("--log", type=Path, metavar="FILE.csv", help="write the step log as CSV")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON only")
+    parser.set_defaults(run=run)
+
+
+def resolve_config(args: argparse.Namespace) -> SimulationConfig:
+    """The simulation config from --config, --occupants, --band and --training-episodes."""
+    config = load_config(args.config) if args.config else SimulationConfig()
+    defined = {spec.name: spec for spec in config.occupants} if args.config else {}
+    names = args.occupants or (list(defined) if defined else ["a", "b"])
+    occupants = []
+    for name in names:
+        if name in defined:
+            occupants.append(defined[name])
+        elif name in PAPER_OCCUPANT_MET:
+            occupants.append(OccupantSpec.paper(name))
+        else:
+            known = sorted(set(defined) | set(PAPER_OCCUPANT_MET))
+            raise ValueError(f"unknown occupant {name!r}: choose from {', '.join(known)}")
+    if args.band is not None:
+        occupants = [dataclasses.replace(spec, band=args.band) for spec in occupants]
+    training = config.training
+    if args.training_episodes is not None:
+        training = dataclasses.replace(training, episodes=args.training_episodes)
+    return dataclasses.replace(config, occupants=tuple(occupants), training=training)
+
+
+def _trained(config: SimulationConfig, seed: int, path: Path | None, quiet: bool):
+    from tqdm import tqdm
+
+    from bayes_home.occupants import load_occupants, save_occupants, train_occupants
+
+    if path is not None and path.exists():
+        trained = load_occupants(path)
+        if trained.config == config and trained.seed == seed:
+            return trained
+        print(f"{path}: other config or seed, training anew", file=sys.stderr)
+    names = " ".join(spec.name for spec in config.occupants)
+    with tqdm(
+        total=config.training.episodes,
+        desc=f"training {names}",
+        unit="episode",
+        disable=quiet,
+        file=sys.stderr,
+    ) as bar:
+        trained = train_occupants(seed, config, progress=lambda done: bar.update(done - bar.n))
+    if path is not None:
+        save_occupants(path, trained)
+    return trained
+
+
+def _format_table(summary: dict) -> str:
+    def pair(mean, std):
+        return "–" if mean is None else f"{mean:5.1f}±{std:3.1f}"
+
+    lines = [
+        f"{'occupant':>8}  {'reward':>11}  {'TH steps':>8}  {'length':>6}  "
+        f"{'T act0 °C':>10} {'T act1':>10} {'T act2':>10}  {'H act0 %':>10} {'H act1':>10} "
+        f"{'H act2':>10}"
+    ]
+    for name, row in summary["occupants"].items():
+        t, h = row["preferred_temperature"], row["preferred_humidity"]
+        lines.append(
+            f"{name:>8}  {row['mean_reward']:6.1f}±{row['std_reward']:4.1f}  "
+            f"{row['mean_th_steps']:8.1f}  {row['mean_length']:6.1f}  "
+            + " ".join(f"{pair(m, s):>10}" for m, s in zip(t["mean"], t["std"], strict=True))
+            + "  "
+            + " ".join(f"{pair(m, s):>10}" for m, s in zip(h["mean"], h["std"], strict=True))
+        )
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.episodes < 1:
+        raise ValueError(f"--episodes = {args.episodes} is not allowed: a whole number ≥ 1")
+    config = resolve_config(args)
+
+    from bayes_home.provenance import run_metadata, write_run_metadata
+    from bayes_home.simulation import log_columns, simulate, summarise
+    from bayes_home.steplog import write_step_log
+
+    trained = _trained(config, args.seed, args.occupants_file, quiet=False)
+    records = simulate(trained, args.episodes, args.seed + 1)
+    summary = summarise(records, trained.names)
+    if args.log is not None:
+        write_step_log(args.log, log_columns(records, trained.names))
+        metadata = run_metadata(config.to_dict(), [args.seed], ["bayes-home", *sys.argv[1:]])
+        write_run_metadata(args.log.with_suffix(".run.json"), metadata | {"summary": summary})
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(_format_table(summary))
+        if args.log is not None:
+            print(f"step log: {args.log} (run record: {args.log.with_suffix('.run.json')})")
+    return 0

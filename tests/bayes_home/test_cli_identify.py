@@ -1,0 +1,278 @@
+"""``bayes-home identify`` and ``bayes-home fit-pool`` on logs drawn from known preferences."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+from scipy.special import softmax
+from scipy.stats import norm
+
+from bayes_home.cli import main
+from bayes_home.steplog import write_step_log
+from inference import Pool, load_pool, save_pool
+from inference.diagnostics import replicate_observations
+from models import episode_batch, validated_preferences
+
+# The brief's two occupants: T means per activity, sigma_T 0.7 degC, H about 50 %RH, sigma_H 1.2.
+TRUE_MEAN = np.array(
+    [
+        [[26.0, 50.0], [24.0, 50.0], [22.0, 50.0]],  # a
+        [[24.5, 50.0], [23.0, 50.0], [21.5, 50.0]],  # b
+    ]
+)
+TRUE_STD = np.broadcast_to(np.array([0.7, 1.2]), TRUE_MEAN.shape)
+STRANGER_MEAN = np.array([[19.0, 40.0], [18.0, 40.0], [17.0, 40.0]])  # far from a and b
+
+
+def model_log_columns(
+    seed: int,
+    mean: np.ndarray,
+    std: np.ndarray,
+    labels: list[int],
+    names: tuple[str, ...],
+    steps_per_activity: int,
+    invalid_fraction: float = 0.0,
+) -> dict[str, list]:
+    """Step-log columns of episodes drawn from the occupant model itself.
+
+    Episode ``e`` is occupant ``labels[e]``; it does activities 0, 1, 2 in blocks of
+    ``steps_per_activity`` steps; readings come from the model's observation sites
+    (``replicate_observations``); a random ``invalid_fraction`` of steps are TH changes (incT,
+    valid 0), the rest ``continue``.
+    """
+    rng = np.random.default_rng(seed)
+    n_episodes, n_steps = len(labels), 3 * steps_per_activity
+    activity = np.repeat(np.arange(3), steps_per_activity)[None].repeat(n_episodes, 0)
+    template = episode_batch(activity, np.zeros(activity.shape), np.zeros(activity.shape))
+    preferences = validated_preferences(mean, std)
+    replicated = replicate_observations(
+        jax.random.key(seed), preferences, np.asarray(labels), template
+    )
+    valid = rng.random((n_episodes, n_steps)) >= invalid_fraction
+    return {
+        "episode": np.repeat(np.arange(n_episodes), n_steps).tolist(),
+        "step": np.tile(np.arange(n_steps), n_episodes).tolist(),
+        "occupant": [names[label] for label in labels for _ in range(n_steps)],
+        "activity": activity.ravel().tolist(),
+        "temperature": np.asarray(replicated.temperature, dtype=float).ravel().tolist(),
+        "humidity": np.asarray(replicated.humidity, dtype=float).ravel().tolist(),
+        "occupant_action": np.where(valid, "continue", "incT").ravel().tolist(),
+        "shs_action": ["none"] * (n_episodes * n_steps),
+        "valid": valid.astype(int).ravel().tolist(),
+        "reward": [0.0] * (n_episodes * n_steps),
+    }
+
+
+LABELS = [0, 1, 0, 1, 1, 0]
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    """A pool of the true a, b and a log of six of their episodes plus one stranger's.
+
+    About 32 valid readings per activity, as a trained occupant gives (SPEC section 3): fewer
+    make the paper's JSD rule call known occupants new at tau = 0.13.
+    """
+    folder = tmp_path_factory.mktemp("identify")
+    mean = np.concatenate([TRUE_MEAN, STRANGER_MEAN[None]])
+    std = np.concatenate([TRUE_STD, TRUE_STD[:1]])
+    columns = model_log_columns(
+        1, mean, std, LABELS + [2], ("a", "b", "stranger"), 40, invalid_fraction=0.2
+    )
+    write_step_log(folder / "log.csv", columns)
+    save_pool(Pool(("a", "b"), validated_preferences(TRUE_MEAN, TRUE_STD)), folder / "pool.json")
+    return folder, columns
+
+
+def _run(capsys, argv: list[str]) -> tuple[int, str, str]:
+    code = main(argv)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def _plugin_belief(columns: dict[str, list], episode: int) -> np.ndarray:
+    """Independent reference: softmax of the summed scipy Gaussian log densities."""
+    rows = [
+        i
+        for i, e in enumerate(columns["episode"])
+        if e == episode and columns["valid"][i] and np.isfinite(columns["temperature"][i])
+    ]
+    activity = np.array(columns["activity"])[rows]
+    readings = np.stack(
+        [np.array(columns["temperature"])[rows], np.array(columns["humidity"])[rows]], -1
+    )
+    log_likelihood = norm.logpdf(readings[None], TRUE_MEAN[:, activity], TRUE_STD[:, activity])
+    return softmax(log_likelihood.sum((1, 2)))
+
+
+@pytest.mark.parametrize("rule", ["bayes", "jsd"])
+@pytest.mark.parametrize("likelihood", ["plugin", "conjugate"])
+def test_identify_json_names_every_episode(files, capsys, rule, likelihood):
+    folder, columns = files
+    argv = ["identify", "--pool", str(folder / "pool.json"), str(folder / "log.csv"), "--json"]
+    code, out, _ = _run(capsys, argv + ["--rule", rule, "--likelihood", likelihood])
+    assert code == 0
+    document = json.loads(out)
+    assert list(document) == ["episodes"]
+    episodes = document["episodes"]
+    assert [entry["episode"] for entry in episodes] == list(range(7))
+    for entry in episodes:
+        assert list(entry) == ["episode", "belief", "identified", "new_occupant", "score"]
+        assert list(entry["belief"]) == ["a", "b"]
+        assert sum(entry["belief"].values()) == pytest.approx(1.0, abs=1e-5)  # float32 sums
+        assert isinstance(entry["new_occupant"], bool) and isinstance(entry["score"], float)
+    known, stranger = episodes[:6], episodes[6]
+    assert [entry["identified"] for entry in known] == [("a", "b")[label] for label in LABELS]
+    assert not any(entry["new_occupant"] for entry in known)
+    assert stranger["new_occupant"]
+    assert stranger["score"] > max(entry["score"] for entry in known)
+
+
+def test_plugin_belief_matches_scipy_reference(files, capsys):
+    folder, columns = files
+    argv = ["identify", "--pool", str(folder / "pool.json"), str(folder / "log.csv"), "--json"]
+    _, out, _ = _run(capsys, argv)
+    for entry in json.loads(out)["episodes"][:6]:
+        expected = _plugin_belief(columns, entry["episode"])
+        # float32 log-likelihood sums of ~50 terms: about 1e-5 relative, beliefs near 0 or 1
+        np.testing.assert_allclose(list(entry["belief"].values()), expected, atol=1e-4)
+
+
+def test_missing_readings_are_skipped(files, capsys, tmp_path):
+    folder, columns = files
+    holes = {name: list(values) for name, values in columns.items()}
+    rows = [3, 10, 40, 41]
+    for row in rows:
+        holes["temperature" if row % 2 else "humidity"][row] = float("nan")
+    trimmed = {
+        name: [v for i, v in enumerate(values) if i not in rows] for name, values in holes.items()
+    }
+    write_step_log(tmp_path / "holes.csv", holes)
+    write_step_log(tmp_path / "trimmed.csv", trimmed)
+    results = []
+    for name in ("holes.csv", "trimmed.csv"):
+        code, out, _ = _run(
+            capsys,
+            ["identify", "--pool", str(folder / "pool.json"), str(tmp_path / name), "--json"],
+        )
+        assert code == 0
+        results.append(json.loads(out))
+    assert results[0] == results[1]
+    _, table, _ = _run(
+        capsys, ["identify", "--pool", str(folder / "pool.json"), str(tmp_path / "holes.csv")]
+    )
+    assert "skipped 4 row(s)" in table
+    assert "identified correctly 6/6" in table
+
+
+def _bad_pool_text(std_temperature: float) -> str:
+    entry = {
+        "name": "a",
+        "temperature": {"mean": [26.0, 24.0, 22.0], "std": [std_temperature, 0.7, 0.7]},
+        "humidity": {"mean": [50.0, 50.0, 50.0], "std": [1.2, 1.2, 1.2]},
+    }
+    return json.dumps({"occupants": [entry]})
+
+
+@pytest.mark.parametrize(
+    ("pool_text", "log_text", "message"),
+    [
+        ('{"occupants": [', None, "malformed JSON"),
+        (_bad_pool_text(0.0), None, "every std must be > 0"),
+        (_bad_pool_text(-1.0), None, "every std must be > 0"),
+        (None, "episode,activity,temp,humidity\n0,0,26,50\n", "missing column(s) temperature"),
+        (None, "episode,activity,temperature,humidity\n0,0,26,50\n0,3,26,50\n", "line 3 has 3"),
+        (
+            None,
+            "episode,activity,temperature,humidity,valid\n0,0,26,50,1\n1,0,26,50,0\n1,1,,50,1\n",
+            "episode 1: no usable observation",
+        ),
+    ],
+)
+def test_identify_bad_input_exits_2_naming_the_problem(
+    files, capsys, tmp_path, pool_text, log_text, message
+):
+    folder, _ = files
+    pool, log = folder / "pool.json", folder / "log.csv"
+    if pool_text is not None:
+        pool = tmp_path / "pool.json"
+        pool.write_text(pool_text)
+    if log_text is not None:
+        log = tmp_path / "log.csv"
+        log.write_text(log_text)
+    code, out, err = _run(capsys, ["identify", "--pool", str(pool), str(log), "--json"])
+    assert code == 2
+    assert out == ""
+    assert err.startswith("bayes-home identify: error:")
+    assert message in err
+
+
+def test_identify_missing_file_exits_2(files, capsys, tmp_path):
+    folder, _ = files
+    code, _, err = _run(
+        capsys, ["identify", "--pool", str(tmp_path / "absent.json"), str(folder / "log.csv")]
+    )
+    assert code == 2 and "absent.json" in err
+
+
+def test_identify_rejects_bad_tau(files, capsys):
+    folder, _ = files
+    argv = ["identify", "--pool", str(folder / "pool.json"), str(folder / "log.csv")]
+    code, _, err = _run(capsys, argv + ["--rule", "jsd", "--tau", "-0.1"])
+    assert code == 2 and "tau=-0.1" in err
+
+
+def test_identify_help_explains_the_pool(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["identify", "--help"])
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    assert '{"occupants": [{"name": "a",' in text
+    assert "bayes-home identify --pool pool.json log.csv" in text
+
+
+@pytest.mark.parametrize(("representation", "n_rows"), [("12d", 3), ("4d", 1)])
+def test_fit_pool_round_trip(capsys, tmp_path, representation, n_rows):
+    steps_per_activity, labels = 40, [0, 1] * 4
+    columns = model_log_columns(
+        2, TRUE_MEAN, TRUE_STD, labels, ("a", "b"), steps_per_activity, invalid_fraction=0.2
+    )
+    write_step_log(tmp_path / "log.csv", columns)
+    output = tmp_path / "pool.json"
+    code, out, _ = _run(
+        capsys,
+        [
+            "fit-pool",
+            str(tmp_path / "log.csv"),
+            "-o",
+            str(output),
+            "--representation",
+            representation,
+        ],
+    )
+    assert code == 0 and "2 occupants" in out
+    pool = load_pool(output)
+    assert pool.names == ("a", "b")
+    mean, std = np.asarray(pool.preferences.mean), np.asarray(pool.preferences.std)
+    assert mean.shape == (2, n_rows, 2)
+    if representation == "12d":
+        # ~0.8 * 4 * 40 = 128 valid readings per cell: 4 standard errors of a mean (sigma / sqrt n)
+        # and of a sd (sigma / sqrt(2 n)) bound the estimation error.
+        n_readings = 0.8 * len(labels) / 2 * steps_per_activity
+        np.testing.assert_allclose(mean, TRUE_MEAN, atol=4 * TRUE_STD.max() / np.sqrt(n_readings))
+        np.testing.assert_allclose(std, TRUE_STD, atol=4 * TRUE_STD.max() / np.sqrt(2 * n_readings))
+    else:
+        # One row per occupant: the mean over the three activities' readings.
+        np.testing.assert_allclose(mean[:, 0], TRUE_MEAN.mean(1), atol=0.2)
+        assert np.all(std[:, 0, 0] > TRUE_STD[0, 0, 0])  # the activities' spread adds to sigma_T
+
+
+def test_fit_pool_needs_the_occupant_column(capsys, tmp_path):
+    log = tmp_path / "log.csv"
+    log.write_text("episode,activity,temperature,humidity\n0,0,26,50\n")
+    output = tmp_path / "pool.json"
+    code, _, err = _run(capsys, ["fit-pool", str(log), "-o", str(output)])
+    assert code == 2
+    assert "no 'occupant' column" in err
+    assert not output.exists()

@@ -1,0 +1,161 @@
+"""Configs: the paper's constants, validation messages naming field and value, TOML loading."""
+
+import dataclasses
+import re
+
+import numpy as np
+import pytest
+
+from bayes_home.config import (
+    GridConfig,
+    HomeConfig,
+    OccupantSpec,
+    SimulationConfig,
+    TrainingConfig,
+    load_config,
+)
+
+
+def raises_naming(*parts: str):
+    """pytest.raises(ValueError) whose message contains every part, in order."""
+    return pytest.raises(ValueError, match=".*".join(re.escape(part) for part in parts))
+
+
+def test_default_grid_is_the_spec_grid():
+    grid = GridConfig()
+    # SPEC §1: T 15 … 29 °C by 1, H 30 … 70 %RH by 5, reset at 18 °C, 50 %RH.
+    np.testing.assert_array_equal(grid.temperatures, np.arange(15, 30))
+    np.testing.assert_array_equal(grid.humidities, np.arange(30, 71, 5))
+    assert (grid.n_temperatures, grid.n_humidities) == (15, 9)
+    assert grid.reset_index == (3, 4)
+
+
+def test_paper_occupants_have_the_spec_met():
+    # SPEC §3 table (Experiment A).
+    expected = {
+        "a": (1.00, 1.20, 1.40),
+        "b": (1.15, 1.25, 1.45),
+        "c": (1.15, 1.22, 1.35),
+        "d": (1.15, 1.25, 1.40),
+        "e": (1.05, 1.30, 1.45),
+    }
+    for name, met in expected.items():
+        spec = OccupantSpec.paper(name)
+        assert (spec.met, spec.clothing, spec.band) == (met, 0.5, 0.25)
+
+
+@pytest.mark.parametrize(
+    ("build", "parts"),
+    [
+        (lambda: OccupantSpec.paper("z"), ("unknown occupant 'z'", "a, b, c, d, e")),
+        (lambda: OccupantSpec("x", met=(1.0, 0.0, 1.4)), ("'x'", "met = (1.0, 0.0, 1.4)")),
+        (lambda: OccupantSpec("x", met=(1.0, -1.2, 1.4)), ("'x'", "met", "-1.2", "positive")),
+        (lambda: OccupantSpec("x", met=(1.0, 1.2)), ("'x'", "met = (1.0, 1.2)", "exactly 3")),
+        (lambda: OccupantSpec("x", met=(1.0, 1.2, 1.3, 1.4)), ("met", "exactly 3")),
+        (lambda: OccupantSpec("x", met=(1, 1, 1), band=0.0), ("'x'", "band = 0.0", "positive")),
+        (lambda: OccupantSpec("x", met=(1, 1, 1), band=-0.25), ("band = -0.25", "positive")),
+        (lambda: OccupantSpec("x", met=(1, 1, 1), clothing=-0.1), ("clothing = -0.1",)),
+        (lambda: OccupantSpec("", met=(1, 1, 1)), ("name = ''", "non-empty")),
+        (lambda: TrainingConfig(episodes=0), ("training.episodes = 0", "≥ 1")),
+        (lambda: TrainingConfig(episodes=-5), ("training.episodes = -5",)),
+        (lambda: TrainingConfig(episodes=10.5), ("training.episodes = 10.5",)),
+        (lambda: TrainingConfig(learning_rate=0.0), ("training.learning_rate = 0.0", "(0, 1]")),
+        (lambda: TrainingConfig(discount_root=1.0), ("training.discount_root = 1.0", "[0, 1)")),
+        (lambda: TrainingConfig(chunk_episodes=0), ("training.chunk_episodes = 0",)),
+        (lambda: HomeConfig(max_steps=0), ("home.max_steps = 0", "≥ 1")),
+        (lambda: HomeConfig(air_speed=-1.0), ("home.air_speed = -1.0",)),
+        (lambda: GridConfig(temperature_min=20.0), ("grid.reset_temperature = 18.0", "20.0")),
+        (lambda: GridConfig(reset_temperature=18.5), ("grid.reset_temperature = 18.5",)),
+        (lambda: GridConfig(reset_humidity=75.0), ("grid.reset_humidity = 75.0", "70.0")),
+        (lambda: GridConfig(humidity_step=0.0), ("grid.humidity_step = 0.0", "positive")),
+        (lambda: GridConfig(temperature_max=15.0), ("grid.temperature_max = 15.0", "greater")),
+        (lambda: GridConfig(temperature_max=29.5), ("grid.temperature_max = 29.5", "whole")),
+        (
+            lambda: SimulationConfig(occupants=(OccupantSpec.paper("a"), OccupantSpec.paper("a"))),
+            ("simulation.occupants = ['a', 'a']", "distinct"),
+        ),
+        (lambda: SimulationConfig(occupants=()), ("simulation.occupants = ()", "at least one")),
+    ],
+)
+def test_bad_config_names_the_field_and_value(build, parts):
+    with raises_naming(*parts):
+        build()
+
+
+def test_configs_are_frozen():
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        TrainingConfig().episodes = 3
+
+
+def test_met_is_stored_as_floats():
+    assert OccupantSpec("x", met=[1, 2, 3]).met == (1.0, 2.0, 3.0)
+
+
+def write(tmp_path, text: str):
+    path = tmp_path / "home.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_load_config_reads_every_section(tmp_path):
+    path = write(
+        tmp_path,
+        """
+        [home]
+        max_steps = 150
+        shs_applied = false
+
+        [home.grid]
+        reset_temperature = 20.0
+
+        [training]
+        episodes = 50
+
+        [[occupants]]
+        name = "guest"
+        met = [1.1, 1.3, 1.5]
+        clothing = 0.7
+        band = 0.5
+        """,
+    )
+    expected = SimulationConfig(
+        home=HomeConfig(grid=GridConfig(reset_temperature=20.0), max_steps=150, shs_applied=False),
+        occupants=(OccupantSpec("guest", met=(1.1, 1.3, 1.5), clothing=0.7, band=0.5),),
+        training=TrainingConfig(episodes=50),
+    )
+    assert load_config(path) == expected
+
+
+def test_load_config_accepts_paper_letters(tmp_path):
+    config = load_config(write(tmp_path, 'occupants = ["c", "e"]\n'))
+    assert config.occupants == (OccupantSpec.paper("c"), OccupantSpec.paper("e"))
+    assert config.home == HomeConfig() and config.training == TrainingConfig()
+
+
+def test_to_dict_from_dict_round_trip():
+    config = SimulationConfig(
+        occupants=(OccupantSpec("guest", met=(1.1, 1.3, 1.5)), OccupantSpec.paper("d")),
+        training=TrainingConfig(episodes=77),
+    )
+    assert SimulationConfig.from_dict(config.to_dict()) == config
+
+
+@pytest.mark.parametrize(
+    ("text", "parts"),
+    [
+        ("[home]\ncolour = 'red'\n", ("home: unknown key(s) ['colour']", "max_steps")),
+        ("[home.grid]\nsize = 3\n", ("home.grid: unknown key(s) ['size']", "reset_temperature")),
+        ("[training]\nepochs = 3\n", ("training: unknown key(s) ['epochs']", "episodes")),
+        (
+            "[[occupants]]\nname = 'x'\nmet = [1, 1, 1]\nage = 30\n",
+            ("occupants: unknown key(s) ['age']", "band"),
+        ),
+        ("[shs]\nalpha = 0.1\n", ("config: unknown section(s) ['shs']",)),
+        ("occupants = ['z']\n", ("unknown occupant 'z'",)),
+        ("[training]\nepisodes = 0\n", ("training.episodes = 0",)),
+        ("[[occupants]]\nname = 'x'\nmet = [1.0, 1.2]\n", ("'x'.met", "exactly 3")),
+    ],
+)
+def test_load_config_rejects_bad_files_by_name(tmp_path, text, parts):
+    with raises_naming(*parts):
+        load_config(write(tmp_path, text))

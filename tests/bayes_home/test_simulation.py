@@ -1,0 +1,94 @@
+"""``simulate``, ``summarise``, ``log_columns``: shapes, vmap against a loop, hand-made records."""
+
+import jax
+import numpy as np
+import pytest
+
+from bayes_home.home import StepRecord
+from bayes_home.occupants import make_rollout
+from bayes_home.simulation import log_columns, simulate, summarise
+from bayes_home.steplog import STEP_LOG_COLUMNS
+
+EPISODES = 3
+
+
+@pytest.fixture(scope="module")
+def small_records(small_trained):
+    return simulate(small_trained, EPISODES, seed=5)
+
+
+def test_simulate_shapes_and_episode_bounds(small_records, small_trained):
+    max_steps = small_trained.config.home.max_steps
+    assert small_records.active.shape == (2, EPISODES, max_steps)
+    np.testing.assert_array_equal(small_records.occupant[:, :, 0], [[0] * EPISODES, [1] * EPISODES])
+    assert (small_records.reward.sum(-1) <= 294).all()  # SPEC §3 maximum
+
+
+def test_simulate_equals_a_loop_of_rollouts(small_records, small_trained):
+    # simulate vmaps one rollout per (occupant, episode), keys split from the seed in that order.
+    rollout = jax.jit(make_rollout(small_trained.config.home, small_trained.config.training))
+    keys = jax.random.split(jax.random.key(5), 2 * EPISODES)
+    params = small_trained.params()
+    for home, key in enumerate(keys):
+        occupant, episode = divmod(home, EPISODES)
+        single = rollout(key, params, occupant)
+        for name, values in single._asdict().items():
+            np.testing.assert_array_equal(
+                values, getattr(small_records, name)[occupant, episode], err_msg=name
+            )
+
+
+@pytest.mark.parametrize("episodes", [0, -1, 2.0])
+def test_simulate_rejects_bad_episode_counts(small_trained, episodes):
+    with pytest.raises(ValueError, match=f"episodes = {episodes!r}"):
+        simulate(small_trained, episodes, seed=0)
+
+
+def hand_records() -> StepRecord:
+    """Two occupants × one episode × four steps, the last step of occupant 1 padding."""
+    return StepRecord(
+        active=np.array([[[1, 1, 1, 1]], [[1, 1, 1, 0]]], bool),
+        occupant=np.array([[[0] * 4], [[1] * 4]]),
+        activity=np.array([[[0, 0, 2, 2]], [[1, 1, 1, 1]]]),
+        temperature=np.array([[[20.0, 21.0, 24.0, 22.0]], [[18.0, 19.0, 19.0, 19.0]]]),
+        humidity=np.array([[[50.0, 50.0, 40.0, 60.0]], [[50.0, 50.0, 55.0, 55.0]]]),
+        occupant_action=np.array([[[2, 0, 1, 0]], [[2, 0, 0, 0]]]),
+        shs_action=np.array([[[4, 4, 0, 4]], [[4, 4, 4, 4]]]),
+        valid=np.array([[[0, 1, 1, 1]], [[0, 1, 1, 0]]], bool),
+        reward=np.array([[[-1.0, 5.0, -2.0, 0.0]], [[-1.0, 25.0, 25.0, 0.0]]]),
+        shs_reward=np.zeros((2, 1, 4)),
+    )
+
+
+def test_summarise_by_hand():
+    summary = summarise(hand_records(), ("a", "guest"))
+    assert list(summary) == ["occupants"] and list(summary["occupants"]) == ["a", "guest"]
+    a, guest = summary["occupants"]["a"], summary["occupants"]["guest"]
+    assert (a["mean_reward"], a["std_reward"], a["mean_th_steps"], a["mean_length"]) == (
+        2.0, 0.0, 1.0, 4.0
+    )  # fmt: skip
+    # Valid steps of a: activity 0 at 21 °C; activity 2 at 24 and 22 °C (population sd 1).
+    assert a["preferred_temperature"] == {"mean": [21.0, None, 23.0], "std": [0.0, None, 1.0]}
+    assert a["preferred_humidity"] == {"mean": [50.0, None, 50.0], "std": [0.0, None, 10.0]}
+    assert guest["mean_length"] == 3.0 and guest["mean_reward"] == 49.0
+    assert guest["preferred_temperature"]["mean"] == [None, 19.0, None]
+    assert guest["preferred_humidity"] == {"mean": [None, 52.5, None], "std": [None, 2.5, None]}
+
+
+def test_log_columns_by_hand():
+    columns = log_columns(hand_records(), ("a", "guest"))
+    assert tuple(columns) == STEP_LOG_COLUMNS
+    np.testing.assert_array_equal(columns["episode"], [0, 0, 0, 0, 1, 1, 1])  # padding dropped
+    np.testing.assert_array_equal(columns["step"], [0, 1, 2, 3, 0, 1, 2])
+    assert list(columns["occupant"]) == ["a"] * 4 + ["guest"] * 3
+    np.testing.assert_array_equal(columns["valid"], [0, 1, 1, 1, 0, 1, 1])
+    np.testing.assert_array_equal(columns["temperature"], [20, 21, 24, 22, 18, 19, 19])
+    np.testing.assert_array_equal(columns["reward"], [-1, 5, -2, 0, -1, 25, 25])
+
+
+def test_log_columns_of_a_simulation_keep_every_active_step(small_records, small_trained):
+    columns = log_columns(small_records, small_trained.names)
+    assert columns["episode"].size == small_records.active.sum()
+    np.testing.assert_array_equal(
+        np.bincount(columns["episode"]), small_records.active.sum(-1).reshape(-1)
+    )
