@@ -239,10 +239,16 @@ def home_params(
 
 
 def _epsilon_greedy(key, q, epsilon, allowed=None):
-    """ε-greedy over the allowed actions; ties among the best are broken uniformly at random."""
-    key_explore, key_pick = jax.random.split(key)
+    """ε-greedy over the allowed actions; ties among the best are broken uniformly at random.
+
+    With ``epsilon`` the Python number 0 (a frozen occupant) the choice is the plain argmax, ties
+    going to the lowest index: no random numbers are drawn, which keeps frozen rollouts fast.
+    """
     allowed = jnp.ones(q.shape, bool) if allowed is None else allowed
     masked = jnp.where(allowed, q, -jnp.inf)
+    if isinstance(epsilon, int | float) and epsilon == 0:
+        return jnp.argmax(masked)
+    key_explore, key_pick = jax.random.split(key)
     best = allowed & (masked == masked.max())
     explore = jax.random.uniform(key_explore) < epsilon
     candidates = jnp.where(explore, allowed, best)

@@ -130,16 +130,20 @@ def make_train_chunk(config: SimulationConfig) -> Callable:
         return jax.lax.scan(run_episode, tables, (keys, episodes))
 
     def train_chunk(keys, tables, params, first_episode):
-        single = jax.vmap(
-            lambda key, tables, pmv, penalty: train_one(
+        # Learners run one after another (lax.map), not vmapped: a vmapped scatter into a batch of
+        # Q-tables copies the whole batch at every update, which made 64 learners 5× slower than
+        # one; each learner's own tables are updated in place.
+        def train_learner(inputs):
+            key, tables, pmv, penalty = inputs
+            new_tables, metrics = train_one(
                 key,
                 _single_occupant_tables(tables),
                 params._replace(pmv=pmv[None], penalty=penalty[None]),
                 first_episode,
-            ),
-        )
-        new_tables, metrics = single(keys, tables, params.pmv, params.penalty)
-        return jax.tree.map(lambda table: table[:, 0], new_tables), metrics
+            )
+            return jax.tree.map(lambda table: table[0], new_tables), metrics
+
+        return jax.lax.map(train_learner, (keys, tables, params.pmv, params.penalty))
 
     return jax.jit(train_chunk)
 

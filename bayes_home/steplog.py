@@ -33,10 +33,9 @@ from pathlib import Path
 
 import numpy as np
 
-from models import EpisodeBatch, episode_batch
+from models import N_ACTIVITIES, EpisodeBatch, episode_batch
 
 __all__ = [
-    "N_ACTIVITIES",
     "OCCUPANT_ACTIONS",
     "REQUIRED_COLUMNS",
     "SHS_ACTIONS",
@@ -65,7 +64,6 @@ OCCUPANT_ACTIONS = ("continue", "leave", "incT", "decT", "incH", "decH")
 SHS_ACTIONS = ("incT", "decT", "incH", "decH", "none")
 # Occupant actions whose step is a valid preference observation (SPEC §4).
 _VALID_OCCUPANT_ACTIONS = frozenset({"continue", "leave"})
-N_ACTIVITIES = 3  # three activities per episode (SPEC §3)
 
 
 @dataclass(frozen=True)

@@ -71,7 +71,8 @@ __all__ = [
 ]
 
 REPRESENTATIONS = {"12d": N_ACTIVITIES, "4d": 1}  # preference rows: per activity, or one shared
-CHAIN_METHODS = ("sequential", "vectorized")  # both run on one device; 2 cores cannot do better
+# [choice] sequential by default: faster than vectorized here (NUTS trees differ between chains)
+CHAIN_METHODS = ("sequential", "vectorized")
 CI_PROB = 0.94  # [choice] credible interval of summaries and plots (ArviZ's former default)
 PREFERENCE_VARIABLES = ("temperature_mean", "temperature_std", "humidity_mean", "humidity_std")
 IDENTITY_VARIABLE = "identity_probability"
@@ -119,6 +120,7 @@ class DiagnosticsResult(NamedTuple):
 
 
 def _check_episodes(episodes: EpisodeBatch, n_occupants: int) -> None:
+    """ValueError unless every occupant can have an episode and every episode has a reading."""
     if not isinstance(n_occupants, int) or n_occupants < 1:
         raise ValueError(f"n_occupants={n_occupants!r}: must be an integer >= 1")
     n_episodes = episodes.activity.shape[0]
@@ -301,7 +303,6 @@ def to_datatree(
     dims = {name: ["occupant", "activity"] for name in PREFERENCE_VARIABLES}
     dims["temperature_mean_ordered"] = ["occupant"]
     dims["temperature_mean_rest"] = ["occupant", "activity_rest"]
-    dims["episode_log_likelihood"] = ["episode"]
     coords["activity_rest"] = activity_coords[1:]
     tree = arviz.from_numpyro(mcmc, coords=coords, dims=dims)
     per_occupant = occupant_log_likelihoods(posterior_preferences(tree), episodes)
