@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from models.preferences import N_ACTIVITIES
+
 # SPEC §3: metabolic rate (met) of activities 0, 1, 2 for the paper's occupants (Experiment A).
 PAPER_OCCUPANT_MET: dict[str, tuple[float, float, float]] = {
     "a": (1.00, 1.20, 1.40),
@@ -24,7 +26,6 @@ PAPER_OCCUPANT_MET: dict[str, tuple[float, float, float]] = {
     "d": (1.15, 1.25, 1.40),
     "e": (1.05, 1.30, 1.45),
 }
-N_ACTIVITIES = 3  # SPEC §3: every occupant does three activities per episode.
 ACTIVITY_LENGTH = 40  # SPEC §3: progress counter t_k = 0 … 39 (authors' code).
 BAND_PAPER = (0.25, 0.50)  # SPEC §2: the paper's comfort bands d_0.25 (default) and d_0.50.
 

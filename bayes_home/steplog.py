@@ -24,15 +24,17 @@ into the padded :class:`models.preferences.EpisodeBatch` the filter and the mode
 """
 
 import csv
+import io
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from bayes_home.home import OCCUPANT_ACTIONS, SHS_ACTIONS
+from inference.files import atomic_write
 from models import N_ACTIVITIES, EpisodeBatch, episode_batch
 
 __all__ = [
@@ -60,8 +62,6 @@ STEP_LOG_COLUMNS = (
 )
 REQUIRED_COLUMNS = ("episode", "activity", "temperature", "humidity")
 # Primitive actions of the occupant and of the SHS (SPEC §1, §3); index = action code.
-OCCUPANT_ACTIONS = ("continue", "leave", "incT", "decT", "incH", "decH")
-SHS_ACTIONS = ("incT", "decT", "incH", "decH", "none")
 # Occupant actions whose step is a valid preference observation (SPEC §4).
 _VALID_OCCUPANT_ACTIONS = frozenset({"continue", "leave"})
 
@@ -204,23 +204,15 @@ def write_step_log(path: str | os.PathLike, columns: Mapping[str, Sequence]) -> 
         numbers["reward"],
         strict=True,
     )
-    path = Path(path)
-    handle = tempfile.NamedTemporaryFile(
-        "w", newline="", dir=path.parent, prefix=f".{path.name}.", suffix=".tmp", delete=False
-    )
-    try:
-        with handle:
-            writer = csv.writer(handle)
-            writer.writerow(STEP_LOG_COLUMNS)
-            for e, s, name, k, t, h, a_occ, a_shs, v, r in rows:
-                writer.writerow(
-                    [e, s, name, k, _format_number(t), _format_number(h), a_occ, a_shs, v]
-                    + [_format_number(r)]
-                )
-        os.replace(handle.name, path)
-    except BaseException:
-        Path(handle.name).unlink(missing_ok=True)
-        raise
+    text = io.StringIO(newline="")
+    writer = csv.writer(text)
+    writer.writerow(STEP_LOG_COLUMNS)
+    for e, s, name, k, t, h, a_occ, a_shs, v, r in rows:
+        writer.writerow(
+            [e, s, name, k, _format_number(t), _format_number(h), a_occ, a_shs, v]
+            + [_format_number(r)]
+        )
+    atomic_write(path, text.getvalue().encode())
 
 
 # ----------------------------------------------------------------------------------------------

@@ -12,12 +12,12 @@ Temperatures in degC, humidities in %RH.
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
+from inference.files import atomic_write
 from models import Preferences, validated_preferences
 
 __all__ = ["Pool", "load_pool", "pool_from_dict", "pool_to_dict", "save_pool"]
@@ -132,11 +132,4 @@ def save_pool(pool: Pool, path: str | os.PathLike) -> None:
     path = Path(path)
     text = json.dumps(pool_to_dict(pool), indent=2) + "\n"
     pool_from_dict(json.loads(text))  # refuse to write a pool that would not load back
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as file:
-            file.write(text)
-        os.replace(temporary, path)
-    except BaseException:
-        os.unlink(temporary)
-        raise
+    atomic_write(path, text.encode())
