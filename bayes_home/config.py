@@ -174,6 +174,9 @@ class TrainingConfig:
     # it lets the option learn which way is comfortable in the paper's 350 episodes.
     setting_shaping: float = 1.0
     optimistic_start: bool = True  # [choice] see bayes_home.home.initial_tables.
+    # [choice] Start each training episode at a random TH (exploring starts), so the frozen
+    # occupant knows its way to comfort from wherever an SHS may leave it, not only from the reset.
+    random_start: bool = True
     backward_replay: bool = True  # [choice] replay each episode backwards once it ends.
     chunk_episodes: int = 25  # Episodes per compiled chunk (the progress bar ticks per chunk).
 

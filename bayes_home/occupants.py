@@ -9,6 +9,7 @@ of occupants is frozen (greedy) and saved with the config that made it.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 from collections.abc import Callable
@@ -92,6 +93,8 @@ def _single_occupant_tables(tables: OccupantTables) -> OccupantTables:
 def make_train_chunk(config: SimulationConfig) -> Callable:
     """A jitted function training every occupant (vmapped) for one chunk of episodes."""
     home, training = config.home, config.training
+    if training.random_start:
+        home = dataclasses.replace(home, grid=dataclasses.replace(home.grid, random_reset=True))
     env = make_home(home, training)
 
     def train_one(key, tables, params, first_episode):

@@ -1,0 +1,423 @@
+"""The POSHS: a smart home that identifies its occupant from the TH it settles on (SPEC §5).
+
+Per pool entry i (a known occupant): a Q-table Q_i over (activity, T, H) × 5 SHS actions and a TH
+preference (mean and sd of T and H per activity: 12d; or pooled over activities: 4d). During an
+episode the belief over the entries is the online filter of ``inference.filter`` (posterior of
+step t = prior of step t + 1, uniform over the known entries at the start); the SHS acts
+ε-greedily on Q_net = Σ_i b_t(i) Q_i. At the end of the episode a new-occupant rule (the paper's
+JSD threshold or Bayesian model comparison) either adds the episode's preference with a zero
+Q-table, or blends it into the closest entry (moving average, m = 0.5); then every Q_i is updated
+from the episode memory, Q_i ← (1 − α) Q_i + α [r b_t(i) + γ max Q_i(o_{t+1})].
+
+Choices where the paper is silent (README):
+
+- The b_t of the Q update are recomputed after the pool update, by filtering the episode again
+  under the updated pool, so a newly added entry learns from the episode that created it (its
+  belief during the episode did not exist).
+- A new entry's activities without a valid observation get the prior mean with the prior's
+  spread as sd (wide: they barely move the belief until observed).
+- With every pool slot in use, an episode declared new updates the closest entry instead.
+- Identification: the entry with the highest final belief, unless the rule declares the episode
+  new (then −1).
+- When applied, the SHS acts only once its belief in one entry reaches ``confidence`` (0.9), and
+  not after the occupant has undone one of its moves in the episode.
+
+Everything is pure JAX: ``run_poshs(key, ...)`` is jit-able and ``jax.vmap`` runs many seeds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from bayes_home.config import N_ACTIVITIES, HomeConfig
+from bayes_home.home import SHS_ACTIONS, SHS_NONE, HomeParams, make_home
+from inference.estimators import moments_to_preferences, moving_average_update
+from inference.filter import (
+    FilterConfig,
+    belief_probabilities,
+    filter_episode,
+    filter_params,
+    init_belief,
+    update_belief,
+)
+from inference.novelty import TAU_TWO_OCCUPANTS, bayes_rule, jsd_rule
+from models.preferences import Preferences
+
+__all__ = [
+    "EpisodeLog",
+    "PoolState",
+    "PoshsConfig",
+    "PoshsResult",
+    "init_pool",
+    "initial_q",
+    "parameter_count",
+    "q_update",
+    "run_poshs",
+]
+
+N_SHS_ACTIONS = len(SHS_ACTIONS)
+REPRESENTATIONS = {"12d": N_ACTIVITIES, "4d": 1}
+RULES = ("jsd", "bayes")
+
+
+@dataclass(frozen=True)
+class PoshsConfig:
+    """Settings of the POSHS (SPEC §5); the paper's values are the defaults."""
+
+    capacity: int = 8  # pool slots: the static shape of the pool (known occupants at most)
+    representation: str = "12d"  # "12d": per activity; "4d": activity ignored
+    rule: str = "jsd"  # new-occupant rule: "jsd" (paper) or "bayes"
+    tau: float = TAU_TWO_OCCUPANTS  # SPEC §5: τ_JSD = 0.13 (2 occupants), 0.20 (more)
+    bayes_threshold: float = 0.5  # "bayes": new when P(new | episode) exceeds this
+    concentration: float = 1.0  # "bayes": Chinese-restaurant prior weight of a new occupant
+    learning_rate: float = 0.05  # SPEC §5: α = 0.05 (paper)
+    discount: float = 0.98  # SPEC §5: γ = 0.98 (paper)
+    epsilon_min: float = 0.005  # SPEC §5: ε decays exponentially to 0.005 (paper)
+    # [choice] ε at test. The paper keeps 0.005; any random SHS action on a valid step moves TH
+    # within the occupant's band, where it stays, and shifts its readings for the rest of the
+    # episode, so a test measures the greedy POSHS.
+    test_epsilon: float = 0.0
+    initial_action_value: float = -1.0  # [choice] see initial_q; 0 = the paper's zero tables
+    epsilon_decay: float = 5.0  # [choice] ε_x = max(ε_min, exp(−5 x / training episodes))
+    moving_average: float = 0.5  # SPEC §5: m = 0.5 (paper's Algorithm 4)
+    amplification: float = 1.0  # Algorithm 1's amplification factor [choice]
+    combine: str = "mean"  # [choice] how per-activity divergences become one number
+    shadow_training: bool = True  # SPEC §4 [choice]: training actions scored, not applied
+    # [choice] An applied SHS acts only when its belief in one entry is at least this; otherwise
+    # `none`. Acting on a split belief moves TH the way one occupant would, the other occupant
+    # (indifferent to humidity, content anywhere in its band) stays there, and its readings then
+    # look like someone else's. 0 = always act (the paper).
+    confidence: float = 0.9
+    # [choice] Once the occupant undoes an SHS move in an episode, the SHS stops acting in it:
+    # an SHS sure of the wrong occupant would otherwise fight it until the timer.
+    yield_on_override: bool = True
+    # [choice] Whether the test phase goes on learning (pool and Q updates). Off: the test
+    # measures the POSHS as trained, and no test episode can create an unmapped pool entry.
+    learn_at_test: bool = False
+    filter: FilterConfig = field(default_factory=FilterConfig)
+
+    def __post_init__(self) -> None:
+        def fail(name, allowed):
+            raise ValueError(f"poshs.{name} = {getattr(self, name)!r} is not allowed: {allowed}")
+
+        if not (isinstance(self.capacity, int) and self.capacity >= 1):
+            fail("capacity", "a whole number of pool slots ≥ 1")
+        if self.representation not in REPRESENTATIONS:
+            fail("representation", f"one of {sorted(REPRESENTATIONS)}")
+        if self.rule not in RULES:
+            fail("rule", f"one of {RULES}")
+        if self.combine not in ("mean", "max"):
+            fail("combine", "'mean' or 'max'")
+        if not (math.isfinite(self.tau) and self.tau > 0):
+            fail("tau", "a positive divergence threshold")
+        if not 0 < self.bayes_threshold < 1:
+            fail("bayes_threshold", "a probability in (0, 1)")
+        if not self.concentration > 0:
+            fail("concentration", "a positive prior weight")
+        if not 0 < self.learning_rate <= 1:
+            fail("learning_rate", "a value in (0, 1]")
+        if not 0 <= self.discount < 1:
+            fail("discount", "a discount in [0, 1)")
+        for name in ("epsilon_min", "test_epsilon"):
+            if not 0 <= getattr(self, name) <= 1:
+                fail(name, "a probability in [0, 1]")
+        if not 0 <= self.confidence <= 1:
+            fail("confidence", "a probability in [0, 1]")
+        if not 0 <= self.moving_average <= 1:
+            fail("moving_average", "a weight in [0, 1]")
+
+    @property
+    def n_activities(self) -> int:
+        return REPRESENTATIONS[self.representation]
+
+
+class PoolState(NamedTuple):
+    """The POSHS's memory: preferences and Q-tables of every pool slot."""
+
+    mean: jax.Array  # (capacity, n_activities, 2): T °C, H %RH
+    std: jax.Array  # (capacity, n_activities, 2)
+    active: jax.Array  # (capacity,) bool, slot holds a known occupant
+    seen: jax.Array  # (capacity,) int32, episodes matched to the slot (the CRP counts)
+    q: jax.Array  # (capacity, 3, nT, nH, 5)
+
+
+class EpisodeLog(NamedTuple):
+    """What happened in each episode (leading axis: episodes, training first, then test)."""
+
+    phase: jax.Array  # int32, 0 = training, 1 = test
+    occupant: jax.Array  # int32, true occupant index
+    identified: jax.Array  # int32, entry with the highest final belief; −1 if declared new
+    updated_entry: jax.Array  # int32, entry updated or created at the end of the episode
+    declared_new: jax.Array  # bool
+    novelty_score: jax.Array  # float, score of the rule in use
+    jsd_score: jax.Array  # float, smallest divergence to the known entries (JSD rule)
+    bayes_score: jax.Array  # float, P(new | episode) (Bayesian rule)
+    belief: jax.Array  # (S, capacity) belief after each step
+    activity: jax.Array  # (S,) int32
+    temperature: jax.Array  # (S,) °C
+    humidity: jax.Array  # (S,) %RH
+    valid: jax.Array  # (S,) bool, real step with continue/leave
+    shs_action: jax.Array  # (S,) int32, index into SHS_ACTIONS
+    occupant_action: jax.Array  # (S,) int32, index into OCCUPANT_ACTIONS
+    occupant_reward: jax.Array  # episode total
+    th_steps: jax.Array  # occupant TH-setting steps
+    shs_reward: jax.Array  # episode total of the SHS's reward
+
+
+class PoshsResult(NamedTuple):
+    log: EpisodeLog
+    pool: PoolState
+
+
+def parameter_count(n_occupants: int, home: HomeConfig) -> int:
+    """Q-table entries of the POSHS with n known occupants (paper: 10,125 for 5)."""
+    grid = home.grid
+    return n_occupants * N_ACTIVITIES * grid.n_temperatures * grid.n_humidities * N_SHS_ACTIONS
+
+
+def initial_q(config: PoshsConfig, home: HomeConfig) -> jax.Array:
+    """A new entry's Q-table (3, nT, nH, 5): ``none`` at 0, TH actions at ``initial_action_value``.
+
+    [choice] The paper starts from zeros. SHS rewards are ≤ 0, so zero is optimistic: an action
+    never tried in a state would beat the ones tried, and an applied SHS would push TH where no
+    occupant was ever seen going, against the occupant, for the rest of the episode.
+    """
+    grid = home.grid
+    values = jnp.full(N_SHS_ACTIONS, config.initial_action_value).at[SHS_NONE].set(0.0)
+    return jnp.broadcast_to(
+        values, (N_ACTIVITIES, grid.n_temperatures, grid.n_humidities, N_SHS_ACTIONS)
+    )
+
+
+def init_pool(config: PoshsConfig, home: HomeConfig) -> PoolState:
+    """An empty pool: no known occupant."""
+    shape = (config.capacity, config.n_activities, 2)
+    return PoolState(
+        mean=jnp.zeros(shape),
+        std=jnp.ones(shape),
+        active=jnp.zeros(config.capacity, bool),
+        seen=jnp.zeros(config.capacity, jnp.int32),
+        q=jnp.broadcast_to(
+            initial_q(config, home), (config.capacity, *initial_q(config, home).shape)
+        ),
+    )
+
+
+def q_update(q, obs_t, a_t, r_t, b_t, obs_tp1, terminal, alpha, gamma):
+    """One belief-weighted Q update of every pool slot (paper's Algorithm 3), for one step.
+
+    ``q`` (P, 3, nT, nH, A); observations are (activity, T index, H index) triples; ``b_t`` (P,).
+    Q_i(o_t, a_t) ← (1 − α) Q_i(o_t, a_t) + α [r_t b_t(i) + γ max_a' Q_i(o_{t+1}, a')].
+    """
+    slots = jnp.arange(q.shape[0])
+    q_tp1 = q[slots, obs_tp1[0], obs_tp1[1], obs_tp1[2]].max(-1)
+    target = r_t * b_t + gamma * jnp.where(terminal, 0.0, q_tp1)
+    here = (slots, obs_t[0], obs_t[1], obs_t[2], a_t)
+    return q.at[here].set((1 - alpha) * q[here] + alpha * target)
+
+
+def _log_prior(active):
+    """Uniform over known entries; uniform over all slots while the pool is empty."""
+    return jnp.where(active.any(), jnp.where(active, 0.0, -jnp.inf), 0.0)
+
+
+def _epsilon_greedy(key, q, epsilon):
+    """ε-greedy over the SHS actions; greedy ties go to ``none`` (first to it, then lowest index).
+
+    Ties are the rule in states the POSHS has never seen (all-zero Q), where acting at random
+    would push the occupant away from its comfort; doing nothing there is the safe default.
+    """
+    key_explore, key_pick = jax.random.split(key)
+    none_first = jnp.roll(q, -SHS_NONE)  # index 0 is now `none`
+    greedy = (jnp.argmax(none_first) + SHS_NONE) % N_SHS_ACTIONS
+    random = jax.random.randint(key_pick, (), 0, N_SHS_ACTIONS)
+    return jnp.where(jax.random.uniform(key_explore) < epsilon, random, greedy)
+
+
+def _make_episode(config: PoshsConfig, home: HomeConfig, applied: bool, learning: bool = True):
+    """One episode with the POSHS acting, then its end-of-episode pool and Q updates."""
+    env = make_home(dataclasses.replace(home, shs_applied=applied))
+    prior = config.filter.prior
+    prior_mean = jnp.asarray(prior.mean_loc, jnp.float32)
+    prior_spread = jnp.asarray(prior.mean_scale, jnp.float32)
+    n_activities = config.n_activities
+    fresh_q = initial_q(config, home)
+
+    def episode(key, pool: PoolState, home_params: HomeParams, occupant, epsilon):
+        key_reset, key_steps = jax.random.split(key)
+        params = filter_params(Preferences(pool.mean, pool.std), config.filter)
+        start = init_belief(_log_prior(pool.active), n_activities)
+        obs, state = env.reset(key_reset, home_params, occupant)
+
+        def step(carry, key_step):
+            state, obs, belief, overridden = carry
+            key_act, key_env = jax.random.split(key_step)
+            q_net = (
+                belief_probabilities(belief)
+                @ pool.q[:, obs.activity, obs.temperature_index, obs.humidity_index]
+            )
+            action = _epsilon_greedy(key_act, q_net, epsilon)
+            if applied:  # act ahead of the occupant only when it is known who is home
+                confident = belief_probabilities(belief).max() >= config.confidence
+                action = jnp.where(confident & ~overridden, action, SHS_NONE)
+            next_obs, state, shs_reward, done, record = env.step(
+                key_env, state, action, home_params
+            )
+            # The occupant undid the SHS's move (e.g. SHS incT, occupant decT): yield to it.
+            undone = (action != SHS_NONE) & (record.occupant_action == (action ^ 1) + 2)
+            overridden = overridden | (undone & config.yield_on_override)
+            seen = record.valid & record.active
+            belief = update_belief(
+                belief, params, record.activity, record.temperature, record.humidity, seen,
+                config.filter,
+            )  # fmt: skip
+            memory = (tuple(obs), action, shs_reward, tuple(next_obs), done, record)
+            return (state, next_obs, belief, overridden), (memory, belief_probabilities(belief))
+
+        (_, _, belief, _), (memory, beliefs) = jax.lax.scan(
+            step, (state, obs, start, jnp.bool_(False)), jax.random.split(key_steps, home.max_steps)
+        )
+        obs_t, a_t, r_t, obs_tp1, done, record = memory
+        valid = record.valid & record.active
+
+        # End of episode: the new-occupant rule against the known entries.
+        episode_preferences = moments_to_preferences(belief.moments, config.filter.std_floor)
+        counts = belief.moments.count
+        known = Preferences(pool.mean, pool.std)
+        jsd = jsd_rule(
+            episode_preferences, counts, known, config.tau, active=pool.active,
+            combine=config.combine, amplification=config.amplification,
+        )  # fmt: skip
+        bayes = bayes_rule(
+            record.activity, record.temperature, record.humidity, valid, known,
+            config=config.filter, concentration=config.concentration,
+            counts_per_occupant=pool.seen, threshold=config.bayes_threshold, active=pool.active,
+        )  # fmt: skip
+        decision = jsd if config.rule == "jsd" else bayes
+        declared_new = decision.is_new | ~pool.active.any()
+        final_belief = jnp.where(pool.active, belief_probabilities(belief), -1.0)
+        identified = jnp.where(declared_new, -1, jnp.argmax(final_belief)).astype(jnp.int32)
+
+        # Pool update: add the episode as a new entry, or blend it into the closest one.
+        free = ~pool.active
+        add = declared_new & free.any()
+        entry = jnp.where(add, jnp.argmax(free), decision.closest).astype(jnp.int32)
+        observed = (counts > 0)[:, None]
+        fresh = Preferences(
+            mean=jnp.where(observed, episode_preferences.mean, prior_mean),
+            std=jnp.where(observed, episode_preferences.std, prior_spread),
+        )
+        blended = moving_average_update(
+            Preferences(pool.mean[entry], pool.std[entry]),
+            episode_preferences,
+            counts,
+            config.moving_average,
+        )
+        new_mean = jnp.where(add, fresh.mean, blended.mean)
+        new_std = jnp.where(add, fresh.std, blended.std)
+        updated = PoolState(
+            mean=pool.mean.at[entry].set(new_mean),
+            std=pool.std.at[entry].set(new_std),
+            active=pool.active.at[entry].set(True),
+            seen=pool.seen.at[entry].add(1),
+            q=pool.q.at[entry].set(jnp.where(add, fresh_q, pool.q[entry])),
+        )
+
+        # Q update from the episode memory, with beliefs recomputed under the updated pool.
+        updated_params = filter_params(Preferences(updated.mean, updated.std), config.filter)
+        first = init_belief(_log_prior(updated.active), n_activities)
+        _, refiltered = filter_episode(
+            updated_params, record.activity, record.temperature, record.humidity, valid,
+            config.filter, state=first,
+        )  # fmt: skip
+        b_before = jnp.concatenate([belief_probabilities(first)[None], refiltered[:-1]])
+
+        def learn(q, inputs):
+            o_t, a, r, o_tp1, terminal, live, b = inputs
+            alpha = jnp.where(live, config.learning_rate, 0.0)
+            return q_update(q, o_t, a, r, b, o_tp1, terminal, alpha, config.discount), None
+
+        q, _ = jax.lax.scan(
+            learn, updated.q, (obs_t, a_t, r_t, obs_tp1, done, record.active, b_before)
+        )
+        updated = updated._replace(q=q)
+        log = EpisodeLog(
+            phase=jnp.int32(applied),
+            occupant=jnp.asarray(occupant, jnp.int32),
+            identified=identified,
+            updated_entry=entry,
+            declared_new=declared_new,
+            novelty_score=decision.score,
+            jsd_score=jsd.score,
+            bayes_score=bayes.score,
+            belief=beliefs,
+            activity=record.activity,
+            temperature=record.temperature,
+            humidity=record.humidity,
+            valid=valid,
+            shs_action=record.shs_action,
+            occupant_action=record.occupant_action,
+            occupant_reward=record.reward.sum(),
+            th_steps=(record.active & ~record.valid).sum(),
+            shs_reward=record.shs_reward.sum(),
+        )
+        return (updated if learning else pool), log
+
+    return episode
+
+
+def run_poshs(
+    key: jax.Array,
+    home_params: HomeParams,
+    home: HomeConfig,
+    config: PoshsConfig,
+    train_episodes: int = 150,
+    test_episodes: int = 50,
+) -> PoshsResult:
+    """Train the POSHS with frozen occupants, then test it (SPEC §8 A).
+
+    ``home_params`` holds the frozen occupants (``TrainedOccupants.params()``, computed outside
+    any jit); ``home`` their home config. Training: ``train_episodes`` episodes, a random occupant
+    each, SHS in shadow mode (unless ``config.shadow_training`` is False), ε decaying to
+    ``epsilon_min``. Test: ``test_episodes`` per occupant in a random order, SHS applied,
+    ε = ``epsilon_min``; the POSHS keeps learning. jit with ``home``, ``config`` and the episode
+    counts static; vmap over ``key`` and ``home_params`` to run many seeds.
+    """
+    if train_episodes < 1 or test_episodes < 1:
+        raise ValueError(
+            f"train_episodes = {train_episodes}, test_episodes = {test_episodes}: both must be ≥ 1"
+        )
+    n_occupants = home_params.pmv.shape[0]
+    training = _make_episode(config, home, applied=not config.shadow_training)
+    testing = _make_episode(config, home, applied=True, learning=config.learn_at_test)
+    key_train, key_test, key_who, key_order = jax.random.split(key, 4)
+
+    def train_step(pool, inputs):
+        key, x, occupant = inputs
+        epsilon = jnp.maximum(
+            config.epsilon_min, jnp.exp(-config.epsilon_decay * x / train_episodes)
+        )
+        return training(key, pool, home_params, occupant, epsilon)
+
+    def test_step(pool, inputs):
+        key, occupant = inputs
+        return testing(key, pool, home_params, occupant, config.test_epsilon)
+
+    who = jax.random.randint(key_who, (train_episodes,), 0, n_occupants)
+    pool, train_log = jax.lax.scan(
+        train_step,
+        init_pool(config, home),
+        (jax.random.split(key_train, train_episodes), jnp.arange(train_episodes), who),
+    )
+    order = jax.random.permutation(key_order, jnp.repeat(jnp.arange(n_occupants), test_episodes))
+    pool, test_log = jax.lax.scan(
+        test_step, pool, (jax.random.split(key_test, order.shape[0]), order)
+    )
+    log = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), train_log, test_log)
+    return PoshsResult(log=log, pool=pool)

@@ -1,0 +1,129 @@
+"""Figures of Experiment A from plain arrays: training accuracy (Fig. 2), belief (Fig. 3), ROC.
+
+Every function takes NumPy arrays (no experiment objects), builds a ``matplotlib.figure.Figure``
+without pyplot's global state, and ``save_figure`` writes it atomically as PNG. Bands are the
+95% Student-t intervals over seeds of ``experiments.metrics.interval_over_seeds``.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from experiments.metrics import RocCurve, interval_over_seeds
+from inference.files import atomic_write
+
+__all__ = [
+    "SMOOTHING_EPISODES",
+    "belief_figure",
+    "roc_figure",
+    "save_figure",
+    "smooth",
+    "training_accuracy_figure",
+]
+
+SMOOTHING_EPISODES = 10  # [choice] window of the running mean of per-episode 0/1 accuracy
+_DPI = 120
+
+
+def smooth(values: np.ndarray, window: int = SMOOTHING_EPISODES) -> np.ndarray:
+    """Trailing running mean over the last axis (the first points average what exists)."""
+    values = np.asarray(values, dtype=float)
+    if window < 1:
+        raise ValueError(f"window={window!r}: allowed a whole number of episodes ≥ 1")
+    total = np.cumsum(values, axis=-1)
+    shifted = np.zeros_like(total)
+    shifted[..., window:] = total[..., :-window]
+    count = np.minimum(np.arange(1, values.shape[-1] + 1), window)
+    return (total - shifted) / count
+
+
+def _band(axes, x, values: np.ndarray, label: str, **style) -> None:
+    """Mean over seeds (leading axis) as a line, its 95% interval as a shaded band."""
+    interval = interval_over_seeds(values)
+    (line,) = axes.plot(x, interval.mean, label=label, **style)
+    if interval.seeds > 1:
+        axes.fill_between(x, interval.low, interval.high, color=line.get_color(), alpha=0.15)
+
+
+def training_accuracy_figure(
+    correct: Mapping[str, np.ndarray], window: int = SMOOTHING_EPISODES
+) -> Figure:
+    """Fig. 2: identification accuracy per training episode, one curve per label.
+
+    ``correct[label]`` (n_seeds, n_episodes) is 1 where the episode was identified correctly; each
+    seed's curve is a running mean over ``window`` episodes, then averaged over seeds.
+    """
+    figure = Figure(figsize=(6.4, 4.0))
+    axes = figure.add_subplot()
+    for label, values in correct.items():
+        values = np.asarray(values, dtype=float)
+        _band(axes, np.arange(1, values.shape[1] + 1), smooth(values, window), label)
+    axes.set_xlabel("POSHS training episode")
+    axes.set_ylabel("identification accuracy")
+    axes.set_title(f"running mean over {window} episodes; band: 95% interval over seeds")
+    axes.set_ylim(0.0, 1.02)
+    axes.grid(alpha=0.3)
+    axes.legend(loc="lower right")
+    figure.tight_layout()
+    return figure
+
+
+def belief_figure(panels: Mapping[str, Mapping[str, np.ndarray]]) -> Figure:
+    """Fig. 3: mean belief in the true occupant over the steps of test episodes.
+
+    ``panels[title][label]`` (n_seeds, n_steps) is each seed's mean belief after each step; one
+    panel per title (e.g. "12d", "4d"), one curve per label (e.g. "d_0.25"). An empty panel says
+    that nothing was run for it.
+    """
+    figure = Figure(figsize=(4.2 * max(len(panels), 1), 3.8))
+    axes_list = figure.subplots(1, max(len(panels), 1), sharey=True, squeeze=False)[0]
+    for axes, (title, curves) in zip(axes_list, panels.items(), strict=False):
+        for label, values in curves.items():
+            values = np.asarray(values, dtype=float)
+            style = {"linestyle": "--"} if label.startswith("oracle") else {}
+            _band(axes, np.arange(1, values.shape[1] + 1), values, label, **style)
+        if not curves:
+            axes.text(0.5, 0.5, "not run", ha="center", transform=axes.transAxes)
+        else:
+            axes.legend(loc="lower right")
+        axes.set_title(title)
+        axes.set_xlabel("step of the test episode")
+        axes.set_ylim(0.0, 1.02)
+        axes.grid(alpha=0.3)
+    axes_list[0].set_ylabel("belief in the true occupant")
+    figure.tight_layout()
+    return figure
+
+
+def roc_figure(curves: Mapping[str, RocCurve], title: str = "") -> Figure:
+    """ROC curves of new-occupant scores, one per label, with their AUC in the legend."""
+    figure = Figure(figsize=(4.6, 4.4))
+    axes = figure.add_subplot()
+    for label, curve in curves.items():
+        axes.plot(
+            curve.false_positive_rate,
+            curve.true_positive_rate,
+            label=f"{label} (AUC {curve.auc:.3f})",
+        )
+    axes.plot([0, 1], [0, 1], color="grey", linewidth=0.8, linestyle=":", label="chance")
+    axes.set_xlabel("false positive rate (known occupant called new)")
+    axes.set_ylabel("true positive rate (new occupant detected)")
+    axes.set_xlim(0.0, 1.0)
+    axes.set_ylim(0.0, 1.02)
+    axes.set_title(title)
+    axes.grid(alpha=0.3)
+    axes.legend(loc="lower right")
+    figure.tight_layout()
+    return figure
+
+
+def save_figure(figure: Figure, path: str | Path) -> None:
+    """Write ``figure`` as PNG atomically."""
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=_DPI)
+    atomic_write(path, buffer.getvalue())

@@ -1,0 +1,209 @@
+"""Experiment A's runner: configs, a small end-to-end run, outputs, and resuming."""
+
+import csv
+import dataclasses
+import json
+
+import jax
+import numpy as np
+import pytest
+
+from bayes_home.config import OccupantSpec, SimulationConfig, TrainingConfig
+from bayes_home.occupants import train_occupants
+from experiments.exp_a import (
+    DEFAULT_CONFIG,
+    PAPER_TABLE1_POSHS,
+    ExpAConfig,
+    Unit,
+    Variant,
+    _first_occupants,
+    _load_unit,
+    _save_unit,
+    load_exp_a_config,
+    run_exp_a,
+)
+
+CHANCE_TWO_OCCUPANTS = 0.5
+
+
+def test_the_packaged_toml_is_the_papers_protocol():
+    config = load_exp_a_config(DEFAULT_CONFIG)
+    assert config == ExpAConfig()
+    assert [u.name for u in config.units()] == [
+        "poshs_n2",
+        "poshs_n3",
+        "poshs_n4",
+        "poshs_n5",
+        "poshs_d050_n2",
+        "poshs_4d_n2",
+        "poshs_d050_4d_n2",
+    ]
+    assert (config.train_episodes, config.test_episodes, config.seeds) == (150, 50, 10)
+    assert config.occupant_training.episodes == 350
+
+
+def test_each_cell_gets_the_papers_threshold_and_representation():
+    config = ExpAConfig()
+    two, five = Unit(config.variants[0], 2), Unit(config.variants[0], 5)
+    assert two.poshs_config(config).tau == 0.13 and five.poshs_config(config).tau == 0.20
+    four_d = Unit(config.variants[2], 2).poshs_config(config)
+    assert four_d.representation == "4d" and four_d.tau == 0.13
+
+
+def test_restrict_keeps_the_asked_numbers_of_occupants():
+    config = ExpAConfig().restrict([2], seeds=3)
+    assert config.seeds == 3
+    assert {u.n_occupants for u in config.units()} == {2}
+    assert len(config.units()) == 4
+    only_five = ExpAConfig().restrict([5])
+    assert [u.name for u in only_five.units()] == ["poshs_n5"]
+    with pytest.raises(ValueError, match=r"exp_a\.occupants = \[7\].*some of \[2, 3, 4, 5\]"):
+        ExpAConfig().restrict([7])
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"seeds": 0}, r"exp_a\.seeds = 0 .* whole number ≥ 1"),
+        ({"tau_many_occupants": -1.0}, r"exp_a\.tau_many_occupants = -1\.0"),
+        ({"letters": ("a", "z")}, "unknown occupant 'z'"),
+        ({"variants": (Variant(occupants=(6,)),)}, r"occupants = \(6,\).* in 1\.\.5"),
+        ({"variants": (Variant(), Variant())}, "distinct variant names"),
+    ],
+)
+def test_invalid_settings_name_the_field(change, message):
+    with pytest.raises(ValueError, match=message):
+        dataclasses.replace(ExpAConfig(), **change)
+
+
+def test_invalid_variants_name_the_field():
+    with pytest.raises(ValueError, match=r"representation = '8d'"):
+        Variant(representation="8d")
+    with pytest.raises(ValueError, match=r"band = 0\.0"):
+        Variant(band=0.0)
+
+
+def test_toml_rejects_unknown_keys(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("seeds = 2\n[poshs]\ncapacty = 8\n")
+    with pytest.raises(ValueError, match=r"poshs: unknown key\(s\) \['capacty'\]"):
+        load_exp_a_config(path)
+    path.write_text("seeds = 2\n[[variants]]\nname = 'poshs'\noccupants = [2]\n")
+    assert load_exp_a_config(path).variants == (Variant(occupants=(2,)),)
+
+
+def test_the_first_occupants_of_a_larger_set_are_those_trained_alone():
+    training = TrainingConfig(episodes=25, chunk_episodes=25)
+    specs = tuple(OccupantSpec.paper(letter) for letter in "abc")
+    three = train_occupants(4, SimulationConfig(occupants=specs, training=training))
+    two = train_occupants(4, SimulationConfig(occupants=specs[:2], training=training))
+    sliced = _first_occupants(three, 2)
+    assert sliced.config == two.config
+    for ours, alone in zip(
+        jax.tree.leaves(sliced.tables), jax.tree.leaves(two.tables), strict=True
+    ):
+        np.testing.assert_array_equal(ours, alone)  # same keys, same arithmetic: bit-identical
+
+
+def test_the_run_writes_every_output(tiny_run):
+    folder, summary, printed = tiny_run
+    for name in (
+        "summary.json",
+        "table1_poshs.csv",
+        "fig2_training_accuracy.png",
+        "fig3_belief.png",
+        "roc_new_occupant.png",
+        "run.json",
+        "units/poshs_n2.npz",
+        "units/poshs_d050_n2.npz",
+    ):
+        assert (folder / name).stat().st_size > 0, name
+    assert json.loads((folder / "summary.json").read_text()) == json.loads(json.dumps(summary))
+    record = json.loads((folder / "run.json").read_text())
+    assert record["config"]["train_episodes"] == 20 and record["seeds"] == [0]
+    assert "numpyro" in record["versions"]
+    assert any(line.startswith("wrote ") for line in printed)
+    assert any("0.98/0.96" in line for line in printed)  # the paper's N = 2 cell beside ours
+
+
+def test_the_summary_has_the_documented_shape(tiny_run):
+    _, summary, _ = tiny_run
+    cell = summary["poshs"]["2"]
+    assert set(cell["per_occupant"]) == {"a", "b"}
+    assert cell["mean_accuracy"]["ci95"] == [None, None]  # one seed: no interval
+    assert 0.0 <= cell["mean_accuracy"]["mean"] <= 1.0
+    curve = cell["belief_in_true_occupant"]["mean"]
+    assert len(curve) == ExpAConfig().home.max_steps
+    assert "2" in summary["poshs_d050"] and "2" in summary["oracle_d050"]
+    assert summary["paper"]["table1_poshs"]["2"] == {"mean_accuracy": 0.98, "mean_f1": 0.96}
+    assert summary["parameters"]["poshs_5_occupants"] == 10_125
+    roc = summary["roc_new_occupant"]
+    assert roc["units"] == ["poshs_n2"]
+    assert 0.0 <= roc["jsd"]["auc_pooled"] <= 1.0 and 0.0 <= roc["bayes"]["auc_pooled"] <= 1.0
+
+
+def test_identification_is_above_chance(tiny_run):
+    folder, summary, _ = tiny_run
+    with np.load(folder / "units" / "poshs_n2.npz") as unit:
+        training = unit["phase"][0] == 0
+        correct = unit["predicted"][:, training] == unit["occupant"][:, training]
+    # Two occupants whose comfortable temperatures differ by about 1 °C per activity: after its
+    # first few episodes the POSHS tells them apart (paper, Fig. 2: ~85% quickly, then ~100%).
+    assert correct[:, 5:].mean() > CHANCE_TWO_OCCUPANTS
+    assert summary["oracle"]["2"]["mean_accuracy"]["mean"] > CHANCE_TWO_OCCUPANTS
+
+
+def test_test_phase_identification_is_above_chance(tiny_run):
+    _, summary, _ = tiny_run
+    assert summary["poshs"]["2"]["mean_accuracy"]["mean"] > CHANCE_TWO_OCCUPANTS
+
+
+def test_the_table_puts_paper_and_oracle_beside_ours(tiny_run):
+    folder, summary, _ = tiny_run
+    with open(folder / "table1_poshs.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    mean_rows = [r for r in rows if r["occupant"] == "mean"]
+    assert [(r["variant"], r["occupants"]) for r in mean_rows] == [
+        ("poshs", "2"),
+        ("poshs_d050", "2"),
+    ]
+    main, wide = mean_rows
+    assert (float(main["paper_accuracy"]), float(main["paper_f1"])) == PAPER_TABLE1_POSHS[2]
+    assert wide["paper_accuracy"] == ""  # the paper reports no d_0.50 table
+    expected = summary["oracle"]["2"]["mean_accuracy"]["mean"]
+    assert float(main["oracle_accuracy"]) == pytest.approx(expected, rel=1e-12)
+    assert {r["occupant"] for r in rows} == {"mean", "a", "b"}
+
+
+def test_an_interrupted_run_resumed_gives_the_same_summary(tiny_config, tiny_run, tmp_path):
+    _, uninterrupted, _ = tiny_run
+    # The interruption: only the first unit finished.
+    run_exp_a(tiny_config, tmp_path, units=["poshs_n2"], progress=False, echo=lambda _: None)
+    unit_file = tmp_path / "exp_a" / "units" / "poshs_n2.npz"
+    finished = unit_file.stat().st_mtime_ns
+    assert not (tmp_path / "exp_a" / "units" / "poshs_d050_n2.npz").exists()
+    printed = []
+    resumed = run_exp_a(tiny_config, tmp_path, resume=True, progress=False, echo=printed.append)
+    assert resumed == uninterrupted
+    assert unit_file.stat().st_mtime_ns == finished  # reused, not recomputed
+    assert any("reusing finished unit(s) poshs_n2" in line for line in printed)
+
+
+def test_a_unit_made_with_other_settings_is_not_reused(tiny_config, tiny_run, tmp_path):
+    folder, _, _ = tiny_run
+    unit = tiny_config.units()[0]
+    with np.load(folder / "units" / f"{unit.name}.npz") as data:
+        from experiments.exp_a import UnitResult
+
+        result = UnitResult(**{name: data[name] for name in UnitResult._fields})
+    path = tmp_path / "unit.npz"
+    _save_unit(path, unit.record(tiny_config), result)
+    assert _load_unit(path, unit.record(tiny_config)) is not None
+    other = dataclasses.replace(tiny_config, train_episodes=21)
+    assert _load_unit(path, unit.record(other)) is None
+    assert _load_unit(tmp_path / "missing.npz", unit.record(tiny_config)) is None
+
+
+def test_unknown_unit_names_are_rejected(tiny_config, tmp_path):
+    with pytest.raises(ValueError, match=r"units=\['poshs_n9'\]: allowed"):
+        run_exp_a(tiny_config, tmp_path, units=["poshs_n9"], progress=False)
