@@ -7,7 +7,7 @@ export JAX_PLATFORMS ?= cpu
 .PHONY: help demo test test-slow lint format bench clean
 
 help:
-	@echo "make demo       train two occupants and simulate them (small default run)"
+	@echo "make demo       a small Experiment A (2 occupants, 3 seeds) into runs/exp_a/"
 	@echo "make test       run the test suite (creates .venv on first use)"
 	@echo "make test-slow  run the long checks marked 'slow'"
 	@echo "make lint       ruff check and format check"
@@ -24,7 +24,7 @@ $(STAMP): pyproject.toml constraints.txt scripts/find-python.sh
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/bayes-home simulate --occupants a b --episodes 50
+	$(VENV)/bin/bayes-home reproduce exp-a --occupants 2 --seeds 3 --out runs
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -176,7 +176,7 @@ class TrainingConfig:
     optimistic_start: bool = True  # [choice] see bayes_home.home.initial_tables.
     # [choice] Start each training episode at a random TH (exploring starts), so the frozen
     # occupant knows its way to comfort from wherever an SHS may leave it, not only from the reset.
-    random_start: bool = True
+    random_start: bool = False
     backward_replay: bool = True  # [choice] replay each episode backwards once it ends.
     chunk_episodes: int = 25  # Episodes per compiled chunk (the progress bar ticks per chunk).
 

@@ -8,9 +8,9 @@ from bayes_home import __version__
 
 def _subcommand_modules():
     """The modules that define subcommands, imported lazily so ``--help`` stays fast."""
-    from bayes_home.cli import bench, diagnose, identify, simulate
+    from bayes_home.cli import bench, diagnose, identify, reproduce, simulate
 
-    return [simulate, bench, identify, diagnose]
+    return [simulate, identify, diagnose, reproduce, bench]
 
 
 def build_parser() -> argparse.ArgumentParser:
