@@ -55,7 +55,6 @@ __all__ = [
     "PoshsConfig",
     "PoshsResult",
     "init_pool",
-    "initial_q",
     "parameter_count",
     "q_update",
     "run_poshs",
@@ -83,7 +82,6 @@ class PoshsConfig:
     # within the occupant's band, where it stays, and shifts its readings for the rest of the
     # episode, so a test measures the greedy POSHS.
     test_epsilon: float = 0.0
-    initial_action_value: float = -1.0  # [choice] see initial_q; 0 = the paper's zero tables
     epsilon_decay: float = 5.0  # [choice] ε_x = max(ε_min, exp(−5 x / training episodes))
     moving_average: float = 0.5  # SPEC §5: m = 0.5 (paper's Algorithm 4)
     amplification: float = 1.0  # Algorithm 1's amplification factor [choice]
@@ -145,6 +143,7 @@ class PoolState(NamedTuple):
     active: jax.Array  # (capacity,) bool, slot holds a known occupant
     seen: jax.Array  # (capacity,) int32, episodes matched to the slot (the CRP counts)
     q: jax.Array  # (capacity, 3, nT, nH, 5)
+    visits: jax.Array  # (capacity, 3, nT, nH, 5) int32, updates of each Q entry
 
 
 class EpisodeLog(NamedTuple):
@@ -181,45 +180,37 @@ def parameter_count(n_occupants: int, home: HomeConfig) -> int:
     return n_occupants * N_ACTIVITIES * grid.n_temperatures * grid.n_humidities * N_SHS_ACTIONS
 
 
-def initial_q(config: PoshsConfig, home: HomeConfig) -> jax.Array:
-    """A new entry's Q-table (3, nT, nH, 5): ``none`` at 0, TH actions at ``initial_action_value``.
-
-    [choice] The paper starts from zeros. SHS rewards are ≤ 0, so zero is optimistic: an action
-    never tried in a state would beat the ones tried, and an applied SHS would push TH where no
-    occupant was ever seen going, against the occupant, for the rest of the episode.
-    """
-    grid = home.grid
-    values = jnp.full(N_SHS_ACTIONS, config.initial_action_value).at[SHS_NONE].set(0.0)
-    return jnp.broadcast_to(
-        values, (N_ACTIVITIES, grid.n_temperatures, grid.n_humidities, N_SHS_ACTIONS)
-    )
-
-
 def init_pool(config: PoshsConfig, home: HomeConfig) -> PoolState:
-    """An empty pool: no known occupant."""
+    """An empty pool: no known occupant, zero Q-tables, nothing tried."""
     shape = (config.capacity, config.n_activities, 2)
+    grid = home.grid
+    table = (config.capacity, N_ACTIVITIES, grid.n_temperatures, grid.n_humidities, N_SHS_ACTIONS)
     return PoolState(
         mean=jnp.zeros(shape),
         std=jnp.ones(shape),
         active=jnp.zeros(config.capacity, bool),
         seen=jnp.zeros(config.capacity, jnp.int32),
-        q=jnp.broadcast_to(
-            initial_q(config, home), (config.capacity, *initial_q(config, home).shape)
-        ),
+        q=jnp.zeros(table),
+        visits=jnp.zeros(table, jnp.int32),
     )
 
 
-def q_update(q, obs_t, a_t, r_t, b_t, obs_tp1, terminal, alpha, gamma):
+def q_update(q, visits, obs_t, a_t, r_t, b_t, obs_tp1, terminal, alpha, gamma):
     """One belief-weighted Q update of every pool slot (paper's Algorithm 3), for one step.
 
-    ``q`` (P, 3, nT, nH, A); observations are (activity, T index, H index) triples; ``b_t`` (P,).
-    Q_i(o_t, a_t) ← (1 − α) Q_i(o_t, a_t) + α [r_t b_t(i) + γ max_a' Q_i(o_{t+1}, a')].
+    ``q`` and ``visits`` (P, 3, nT, nH, A); observations are (activity, T index, H index)
+    triples; ``b_t`` (P,); ``alpha`` 0 skips the step.
+    Q_i(o_t, a_t) ← (1 − α) Q_i(o_t, a_t) + α [r_t b_t(i) + γ max_a' Q_i(o_{t+1}, a')], with α = 1
+    on an entry's first visit [choice], so that a value exists only once it has been learned.
+    Returns the new (q, visits).
     """
     slots = jnp.arange(q.shape[0])
     q_tp1 = q[slots, obs_tp1[0], obs_tp1[1], obs_tp1[2]].max(-1)
     target = r_t * b_t + gamma * jnp.where(terminal, 0.0, q_tp1)
     here = (slots, obs_t[0], obs_t[1], obs_t[2], a_t)
-    return q.at[here].set((1 - alpha) * q[here] + alpha * target)
+    live = alpha > 0
+    rate = jnp.where(live & (visits[here] == 0), 1.0, alpha)
+    return q.at[here].set((1 - rate) * q[here] + rate * target), visits.at[here].add(live)
 
 
 def _log_prior(active):
@@ -227,14 +218,15 @@ def _log_prior(active):
     return jnp.where(active.any(), jnp.where(active, 0.0, -jnp.inf), 0.0)
 
 
-def _epsilon_greedy(key, q, epsilon):
-    """ε-greedy over the SHS actions; greedy ties go to ``none`` (first to it, then lowest index).
+def _epsilon_greedy(key, q, known, epsilon):
+    """ε-greedy over the SHS actions, greedy only among ``known`` ones (``none`` always is).
 
-    Ties are the rule in states the POSHS has never seen (all-zero Q), where acting at random
-    would push the occupant away from its comfort; doing nothing there is the safe default.
+    [choice] An action the POSHS has never tried in a state has no value yet (the paper's zero
+    would beat every tried action, SHS rewards being ≤ 0). Greedy ties go to ``none``.
     """
     key_explore, key_pick = jax.random.split(key)
-    none_first = jnp.roll(q, -SHS_NONE)  # index 0 is now `none`
+    candidates = jnp.where(known.at[SHS_NONE].set(True), q, -jnp.inf)
+    none_first = jnp.roll(candidates, -SHS_NONE)  # index 0 is now `none`
     greedy = (jnp.argmax(none_first) + SHS_NONE) % N_SHS_ACTIONS
     random = jax.random.randint(key_pick, (), 0, N_SHS_ACTIONS)
     return jnp.where(jax.random.uniform(key_explore) < epsilon, random, greedy)
@@ -247,7 +239,6 @@ def _make_episode(config: PoshsConfig, home: HomeConfig, applied: bool, learning
     prior_mean = jnp.asarray(prior.mean_loc, jnp.float32)
     prior_spread = jnp.asarray(prior.mean_scale, jnp.float32)
     n_activities = config.n_activities
-    fresh_q = initial_q(config, home)
 
     def episode(key, pool: PoolState, home_params: HomeParams, occupant, epsilon):
         key_reset, key_steps = jax.random.split(key)
@@ -258,11 +249,11 @@ def _make_episode(config: PoshsConfig, home: HomeConfig, applied: bool, learning
         def step(carry, key_step):
             state, obs, belief, overridden = carry
             key_act, key_env = jax.random.split(key_step)
-            q_net = (
-                belief_probabilities(belief)
-                @ pool.q[:, obs.activity, obs.temperature_index, obs.humidity_index]
-            )
-            action = _epsilon_greedy(key_act, q_net, epsilon)
+            here = (slice(None), obs.activity, obs.temperature_index, obs.humidity_index)
+            b = belief_probabilities(belief)
+            q_net = b @ pool.q[here]
+            known = b @ (pool.visits[here] > 0) > 0.5  # tried by the entries the belief trusts
+            action = _epsilon_greedy(key_act, q_net, known, epsilon)
             if applied:  # act ahead of the occupant only when it is known who is home
                 confident = belief_probabilities(belief).max() >= config.confidence
                 action = jnp.where(confident & ~overridden, action, SHS_NONE)
@@ -326,7 +317,8 @@ def _make_episode(config: PoshsConfig, home: HomeConfig, applied: bool, learning
             std=pool.std.at[entry].set(new_std),
             active=pool.active.at[entry].set(True),
             seen=pool.seen.at[entry].add(1),
-            q=pool.q.at[entry].set(jnp.where(add, fresh_q, pool.q[entry])),
+            q=pool.q.at[entry].set(jnp.where(add, 0.0, pool.q[entry])),
+            visits=pool.visits.at[entry].set(jnp.where(add, 0, pool.visits[entry])),
         )
 
         # Q update from the episode memory, with beliefs recomputed under the updated pool.
@@ -338,15 +330,18 @@ def _make_episode(config: PoshsConfig, home: HomeConfig, applied: bool, learning
         )  # fmt: skip
         b_before = jnp.concatenate([belief_probabilities(first)[None], refiltered[:-1]])
 
-        def learn(q, inputs):
+        def learn(tables, inputs):
             o_t, a, r, o_tp1, terminal, live, b = inputs
             alpha = jnp.where(live, config.learning_rate, 0.0)
-            return q_update(q, o_t, a, r, b, o_tp1, terminal, alpha, config.discount), None
+            q, visits = tables
+            return q_update(q, visits, o_t, a, r, b, o_tp1, terminal, alpha, config.discount), None
 
-        q, _ = jax.lax.scan(
-            learn, updated.q, (obs_t, a_t, r_t, obs_tp1, done, record.active, b_before)
+        (q, visits), _ = jax.lax.scan(
+            learn,
+            (updated.q, updated.visits),
+            (obs_t, a_t, r_t, obs_tp1, done, record.active, b_before),
         )
-        updated = updated._replace(q=q)
+        updated = updated._replace(q=q, visits=visits)
         log = EpisodeLog(
             phase=jnp.int32(applied),
             occupant=jnp.asarray(occupant, jnp.int32),
