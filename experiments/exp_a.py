@@ -81,6 +81,8 @@ PAPER_TABLE1_POSHS: dict[int, tuple[float, float]] = {
     5: (0.67, 0.68),
 }
 PAPER_PARAMETERS_5_OCCUPANTS = 10_125  # paper, Section 5: POSHS parameters with 5 occupants
+# [choice] (°C, %RH): half of the 5 %RH grid step for humidity; see configs/exp_a.toml.
+EXP_A_STD_FLOOR = (0.5, 2.5)
 _POSHS_KEY_SALT = 1  # the POSHS key of a seed: fold_in(key(seed), 1); occupants use key(seed)
 
 
@@ -133,7 +135,10 @@ class ExpAConfig:
     letters: tuple[str, ...] = ("a", "b", "c", "d", "e")  # SPEC §3: N occupants = first N rows
     home: HomeConfig = field(default_factory=HomeConfig)
     occupant_training: TrainingConfig = field(default_factory=TrainingConfig)  # 350 episodes
-    poshs: PoshsConfig = field(default_factory=PoshsConfig)  # tau/representation set per cell
+    # tau/representation set per cell; the humidity sd floor is half a grid step (exp_a.toml)
+    poshs: PoshsConfig = field(
+        default_factory=lambda: PoshsConfig(filter=FilterConfig(std_floor=EXP_A_STD_FLOOR))
+    )
     variants: tuple[Variant, ...] = (
         Variant("poshs", 0.25, "12d", (2, 3, 4, 5)),
         Variant("poshs_d050", 0.50, "12d", (2,)),

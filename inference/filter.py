@@ -86,7 +86,8 @@ class FilterConfig:
     def __post_init__(self) -> None:
         if self.likelihood not in LIKELIHOODS:
             raise ValueError(f"likelihood={self.likelihood!r}: allowed {LIKELIHOODS}")
-        floor = tuple(self.std_floor)
+        floor = tuple(float(f) for f in self.std_floor)
+        object.__setattr__(self, "std_floor", floor)  # hashable: configs are static jit args
         if len(floor) != 2 or not all(np.isfinite(f) and f > 0 for f in floor):
             raise ValueError(f"std_floor={self.std_floor!r}: expected two finite floats > 0")
         if not (np.isfinite(self.pseudo_count) and self.pseudo_count > 0):

@@ -127,6 +127,9 @@ class PreferencePrior:
         _check_pair("mean_loc", self.mean_loc, positive=False)
         for name in ("mean_scale", "std_scale", "std_floor"):
             _check_pair(name, getattr(self, name), positive=True)
+        for name in ("mean_loc", "mean_scale", "std_scale", "std_floor"):
+            # Tuples, not lists from TOML: configs are hashed as static jit arguments.
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
         if not (np.isfinite(self.nig_alpha) and self.nig_alpha > 1.0):
             raise ValueError(f"nig_alpha={self.nig_alpha!r}: must be a finite float > 1")
 
