@@ -42,10 +42,12 @@ def test_the_packaged_toml_is_the_papers_protocol():
     assert config.occupant_training.episodes == 350
 
 
-def test_each_cell_gets_the_papers_threshold_and_representation():
-    config = ExpAConfig()
+def test_each_cell_gets_its_threshold_and_representation():
+    config = ExpAConfig(tau_two_occupants=0.13, tau_many_occupants=0.20)  # the paper's pair
     two, five = Unit(config.variants[0], 2), Unit(config.variants[0], 5)
     assert two.poshs_config(config).tau == 0.13 and five.poshs_config(config).tau == 0.20
+    default = ExpAConfig()  # the project's choice: 0.13 for every N (configs/exp_a.toml)
+    assert Unit(default.variants[0], 5).poshs_config(default).tau == 0.13
     four_d = Unit(config.variants[2], 2).poshs_config(config)
     assert four_d.representation == "4d" and four_d.tau == 0.13
 
