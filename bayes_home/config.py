@@ -199,7 +199,7 @@ class TrainingConfig:
             _fail("training", "chunk_episodes", self.chunk_episodes, "a whole number ≥ 1")
 
 
-def _build(cls: type, values: dict[str, Any], owner: str) -> Any:
+def config_from_table(cls: type, values: dict[str, Any], owner: str) -> Any:
     """Instantiate a config dataclass from a TOML table, rejecting unknown keys by name."""
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - names)
@@ -234,15 +234,17 @@ class SimulationConfig:
         if unknown:
             raise ValueError(f"config: unknown section(s) {unknown}")
         home = dict(values.get("home", {}))
-        grid = _build(GridConfig, home.pop("grid", {}), "home.grid")
+        grid = config_from_table(GridConfig, home.pop("grid", {}), "home.grid")
         occupants = tuple(
-            OccupantSpec.paper(o) if isinstance(o, str) else _build(OccupantSpec, o, "occupants")
+            OccupantSpec.paper(o)
+            if isinstance(o, str)
+            else config_from_table(OccupantSpec, o, "occupants")
             for o in values.get("occupants", ("a", "b"))
         )
         return cls(
-            home=_build(HomeConfig, {**home, "grid": grid}, "home"),
+            home=config_from_table(HomeConfig, {**home, "grid": grid}, "home"),
             occupants=occupants,
-            training=_build(TrainingConfig, values.get("training", {}), "training"),
+            training=config_from_table(TrainingConfig, values.get("training", {}), "training"),
         )
 
 

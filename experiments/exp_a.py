@@ -34,7 +34,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bayes_home.config import HomeConfig, OccupantSpec, SimulationConfig, TrainingConfig
+from bayes_home.config import (
+    HomeConfig,
+    OccupantSpec,
+    SimulationConfig,
+    TrainingConfig,
+    config_from_table,
+)
 from bayes_home.occupants import TrainedOccupants, train_occupants
 from bayes_home.poshs import REPRESENTATIONS, PoshsConfig, parameter_count, run_poshs
 from bayes_home.provenance import run_metadata, write_run_metadata
@@ -268,15 +274,6 @@ class UnitResult(NamedTuple):
 # -- configuration files ---------------------------------------------------------------------
 
 
-def _from_table(cls: type, table: dict[str, Any], owner: str) -> Any:
-    """A config dataclass from a TOML table, rejecting unknown keys by name."""
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(table) - names)
-    if unknown:
-        raise ValueError(f"{owner}: unknown key(s) {unknown}; allowed: {sorted(names)}")
-    return cls(**table)
-
-
 def load_exp_a_config(path: str | Path = DEFAULT_CONFIG) -> ExpAConfig:
     """Read an ``ExpAConfig`` from TOML: top-level settings, ``[home]`` (with ``[home.grid]``),
     ``[occupant_training]``, ``[poshs]`` (with ``[poshs.filter]``) and ``[[variants]]``."""
@@ -287,17 +284,17 @@ def load_exp_a_config(path: str | Path = DEFAULT_CONFIG) -> ExpAConfig:
     )
     poshs = dict(table.pop("poshs", {}))
     filter_table = dict(poshs.pop("filter", {}))
-    prior = _from_table(PreferencePrior, filter_table.pop("prior", {}), "poshs.filter.prior")
-    poshs_filter = _from_table(FilterConfig, {**filter_table, "prior": prior}, "poshs.filter")
-    variants = [_from_table(Variant, v, "variants") for v in table.pop("variants", [])]
+    prior = config_from_table(PreferencePrior, filter_table.pop("prior", {}), "poshs.filter.prior")
+    poshs_filter = config_from_table(FilterConfig, {**filter_table, "prior": prior}, "poshs.filter")
+    variants = [config_from_table(Variant, v, "variants") for v in table.pop("variants", [])]
     settings = {
         "home": simulation.home,
         "occupant_training": simulation.training,
-        "poshs": _from_table(PoshsConfig, {**poshs, "filter": poshs_filter}, "poshs"),
+        "poshs": config_from_table(PoshsConfig, {**poshs, "filter": poshs_filter}, "poshs"),
     }
     if variants:
         settings["variants"] = tuple(variants)
-    return _from_table(ExpAConfig, {**table, **settings}, str(path))
+    return config_from_table(ExpAConfig, {**table, **settings}, str(path))
 
 
 # -- running one unit ------------------------------------------------------------------------
