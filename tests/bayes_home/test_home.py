@@ -171,10 +171,14 @@ def test_timer_ends_an_episode_that_never_finishes():
     # SPEC §1: 140 steps and the episode is over, exactly at the 140th.
     assert not done[:139].any() and done[139:].all()
     assert record.active[:140].all() and not record.active[140:].any()
-    assert np.all(record.occupant_action[:140] == OCCUPANT_ACTIONS.index("incT"))
     assert record.reward.sum() == -140  # SPEC §3: each TH primitive costs 1
-    # incT from 18 °C climbs one step a primitive and then stays clamped at 29 °C.
-    np.testing.assert_array_equal(record.temperature[:140], np.minimum(18 + np.arange(140), 29))
+    # incT from 18 °C climbs one step a primitive up to 29 °C; there the option may not press
+    # incT (the grid's end would clamp it to no change) and presses another TH button.
+    assert np.all(record.occupant_action[:11] == OCCUPANT_ACTIONS.index("incT"))
+    np.testing.assert_array_equal(record.temperature[:12], 18 + np.arange(12))
+    assert np.all(record.occupant_action[:140] >= OCCUPANT_ACTIONS.index("incT"))
+    at_top = record.temperature[:140] == 29
+    assert not np.any(record.occupant_action[:140][at_top] == OCCUPANT_ACTIONS.index("incT"))
     assert np.all(states.progress == 0)
 
 
@@ -246,8 +250,15 @@ def test_shs_reward_is_zero_only_when_it_matches_the_occupant(
     tables = forced_tables(np.full((3, 40), choice), th_action)
     shs = jnp.full(N_STEPS, shs_action)
     _, record, _, _, _ = run_episode(tables, home=SHADOW_HOME, shs_actions=shs)
-    expected = 0.0 if shs_action == target else -1.0
-    np.testing.assert_array_equal(record.shs_reward[record.active], expected)
+    # Until the grid's end stops the forced button (H reaches 70 %RH after 4 incH), the occupant
+    # presses it; from then on its primitive, whatever it is, is the SHS's target.
+    assert record.occupant_action[0] == (CONTINUE if choice == CONTINUE else 2 + th_action)
+    primitive = record.occupant_action[record.active]
+    targets = np.where(primitive >= 2, primitive - 2, SHS_NONE)
+    assert targets[0] == target
+    np.testing.assert_array_equal(
+        record.shs_reward[record.active], np.where(targets == shs_action, 0.0, -1.0)
+    )
 
 
 # ------------------------------------------------------------------------------------------

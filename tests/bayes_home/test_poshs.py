@@ -15,9 +15,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from bayes_home.config import N_ACTIVITIES, HomeConfig
+from bayes_home.config import N_ACTIVITIES, HomeConfig, OccupantSpec, SimulationConfig
 from bayes_home.home import OCCUPANT_ACTIONS, SHS_ACTIONS, SHS_NONE
-from bayes_home.occupants import make_rollout
+from bayes_home.occupants import make_rollout, train_occupants
 from bayes_home.poshs import (
     PoolState,
     PoshsConfig,
@@ -93,8 +93,11 @@ def _entry(mean, std):
 
 
 @pytest.fixture(scope="module")
-def params(paper_trained):
-    return paper_trained.params()
+def params():
+    """Occupants a and c (paper training, seed 0): their TH habits differ in the activities a
+    60-step episode reaches (a and b share 23 °C / 50 %RH there, so could not be told apart)."""
+    config = SimulationConfig(occupants=(OccupantSpec.paper("a"), OccupantSpec.paper("c")))
+    return train_occupants(0, config).params()
 
 
 @pytest.fixture(scope="module")
