@@ -140,6 +140,11 @@ class HomeConfig:
     external_work: float = 0.0  # SPEC §2: wme = 0 met.
     max_steps: int = 140  # SPEC §1: the episode timer, in occupant primitive actions.
     shs_applied: bool = True  # SPEC §4 [choice]: False = shadow mode (scored, not applied).
+    # [choice] The occupant's TH option skips buttons the grid's end clamps to no change. Off by
+    # default: on, Experiment A measured N = 2 accuracy 0.90 instead of 1.00 (the occupants'
+    # humidity habits came out closer); off, a frozen occupant pushed to the edge by an SHS can
+    # press a clamped button until the timer (seen in 1 of 140 occupant-seed test cells).
+    skip_clamped_buttons: bool = False
 
     def __post_init__(self) -> None:
         if not (isinstance(self.max_steps, int) and self.max_steps >= 1):

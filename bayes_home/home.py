@@ -17,8 +17,8 @@ Design choices, all documented in the README:
   activities are offered is shuffled per episode.
 - ``leave`` ends the activity level's episode (its target is the cost alone); ``continue`` at
   t = 39 is terminal for the activity level.
-- The TH-setting option never chooses a primitive the grid's end would clamp to no change (a
-  frozen occupant pressing it would stay put until the timer).
+- With ``HomeConfig.skip_clamped_buttons`` the TH-setting option never chooses a primitive the
+  grid's end would clamp to no change (off by default; README).
 - The TH-setting option lasts one primitive. Its value target is its cost (the occupant's effort,
   optionally shaped by the PMV improvement) plus the discounted change of the activity level's
   value it brings about; its own state has no progress t, so the change, not the value, is shared.
@@ -379,10 +379,10 @@ def make_home(home: HomeConfig, training: TrainingConfig | None = None) -> Home:
         k = state.activity
         t = state.progress[k]
         choice = _epsilon_greedy(key_activity, tables.activity[i, k, t, t_index, h_index], epsilon)
-        # The option only presses buttons that do something: none that the grid's end clamps.
+        # With home.skip_clamped_buttons the option only presses buttons that do something.
         movable = jnp.array(
             [t_index < n_t - 1, t_index > 0, h_index < n_h - 1, h_index > 0], dtype=bool
-        )
+        ) | (not home.skip_clamped_buttons)
         th_action = _epsilon_greedy(
             key_setting, tables.setting[i, k, t_index, h_index], epsilon, movable
         )

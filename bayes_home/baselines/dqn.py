@@ -3,7 +3,9 @@
 A batch is one or more whole episodes, each a sequence of S steps (padded to a common S):
 the network reads the whole sequence, and the TD target of step t bootstraps from the target
 network's Q at step t + 1 of the same sequence, except where step t ends the episode (``done``)
-or step t + 1 is padding (``mask`` False) or beyond the sequence. The loss is the mean squared
+or step t + 1 is padding (``mask`` False) or beyond the sequence. The networks read every step
+of the sequence (padding after the end cannot reach earlier steps: both are causal); the mask
+only selects the scored steps. The loss is the mean squared
 TD error over the unmasked steps. Adam updates the online network; the target network is an exact
 copy of it taken every C = 7 updates.
 """
@@ -127,9 +129,7 @@ def train_step(
     ``config.target_sync_period`` the target becomes an exact copy of the updated online network.
     """
     loss, grads = jax.value_and_grad(td_loss)(state.online, state.target, batch, config.discount)
-    updates, optimizer_state = _optimizer(config).update(
-        grads, state.optimizer_state, state.online
-    )
+    updates, optimizer_state = _optimizer(config).update(grads, state.optimizer_state, state.online)
     online = optax.apply_updates(state.online, updates)
     update_count = state.update_count + 1
     sync = update_count % config.target_sync_period == 0

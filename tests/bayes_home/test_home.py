@@ -1,6 +1,7 @@
 """The functional home: grid invariants, timer, rewards on hand-built policies, SHS order and
 scoring, padding, vmap, and the Q-learning fixed points of ``learn``."""
 
+import dataclasses
 import functools
 
 import jax
@@ -171,15 +172,23 @@ def test_timer_ends_an_episode_that_never_finishes():
     # SPEC §1: 140 steps and the episode is over, exactly at the 140th.
     assert not done[:139].any() and done[139:].all()
     assert record.active[:140].all() and not record.active[140:].any()
+    assert np.all(record.occupant_action[:140] == OCCUPANT_ACTIONS.index("incT"))
     assert record.reward.sum() == -140  # SPEC §3: each TH primitive costs 1
-    # incT from 18 °C climbs one step a primitive up to 29 °C; there the option may not press
-    # incT (the grid's end would clamp it to no change) and presses another TH button.
+    # incT from 18 °C climbs one step a primitive and then stays clamped at 29 °C.
+    np.testing.assert_array_equal(record.temperature[:140], np.minimum(18 + np.arange(140), 29))
+    assert np.all(states.progress == 0)
+
+
+def test_an_occupant_that_skips_clamped_buttons_never_presses_one():
+    always_set = np.full((3, 40), SET_TH)
+    home = dataclasses.replace(HOME, skip_clamped_buttons=True)
+    _, record, _, _, _ = run_episode(forced_tables(always_set, INC_T, home), home=home)
+    # Up to 29 °C it presses incT; there incT would change nothing, so it presses another button.
     assert np.all(record.occupant_action[:11] == OCCUPANT_ACTIONS.index("incT"))
     np.testing.assert_array_equal(record.temperature[:12], 18 + np.arange(12))
-    assert np.all(record.occupant_action[:140] >= OCCUPANT_ACTIONS.index("incT"))
-    at_top = record.temperature[:140] == 29
-    assert not np.any(record.occupant_action[:140][at_top] == OCCUPANT_ACTIONS.index("incT"))
-    assert np.all(states.progress == 0)
+    at_top = record.active & (record.temperature == 29)
+    assert at_top.sum() > 40  # it comes back up after each step down
+    assert not np.any(record.occupant_action[at_top] == OCCUPANT_ACTIONS.index("incT"))
 
 
 def test_padding_after_done_is_inactive_and_changes_nothing():
