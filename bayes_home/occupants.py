@@ -10,6 +10,7 @@ of occupants is frozen (greedy) and saved with the config that made it.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import io
 import json
 from collections.abc import Callable
@@ -29,6 +30,7 @@ __all__ = [
     "TrainedOccupants",
     "episode_metrics",
     "load_occupants",
+    "make_batched_rollout",
     "make_rollout",
     "make_train_chunk",
     "save_occupants",
@@ -199,6 +201,15 @@ def make_rollout(home: HomeConfig, training: TrainingConfig | None = None) -> Ca
         return records
 
     return rollout
+
+
+@functools.cache
+def make_batched_rollout(home: HomeConfig, training: TrainingConfig | None = None) -> Callable:
+    """``jit(vmap(rollout))`` over (keys, occupant indices), params shared: many homes at once.
+
+    Cached per configuration, so repeated simulations with the same home compile once.
+    """
+    return jax.jit(jax.vmap(make_rollout(home, training), (0, None, 0)))
 
 
 def save_occupants(path: str | Path, trained: TrainedOccupants) -> None:

@@ -10,6 +10,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from inference.files import atomic_write
+
 __all__ = ["run_metadata", "write_run_metadata"]
 
 _PACKAGES = ("bayes-home", "jax", "jaxlib", "numpyro", "arviz", "numpy", "scipy", "matplotlib")
@@ -55,6 +57,4 @@ def run_metadata(config: dict[str, Any], seeds: list[int], command: list[str]) -
 
 def write_run_metadata(path: Path, record: dict[str, Any]) -> None:
     """Write the record as JSON atomically."""
-    from inference.files import atomic_write
-
     atomic_write(path, json.dumps(record, indent=2).encode())

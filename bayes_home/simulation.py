@@ -10,7 +10,7 @@ import numpy as np
 
 from bayes_home.config import N_ACTIVITIES
 from bayes_home.home import StepRecord
-from bayes_home.occupants import TrainedOccupants, episode_metrics, make_rollout
+from bayes_home.occupants import TrainedOccupants, episode_metrics, make_batched_rollout
 
 __all__ = ["log_columns", "simulate", "summarise"]
 
@@ -23,10 +23,10 @@ def simulate(trained: TrainedOccupants, episodes: int, seed: int) -> StepRecord:
     if not (isinstance(episodes, int) and episodes >= 1):
         raise ValueError(f"episodes = {episodes!r} is not allowed: a whole number ≥ 1")
     n = len(trained.names)
-    rollout = jax.vmap(make_rollout(trained.config.home, trained.config.training), (0, None, 0))
+    rollout = make_batched_rollout(trained.config.home, trained.config.training)
     keys = jax.random.split(jax.random.key(seed), n * episodes)
     occupants = jnp.repeat(jnp.arange(n), episodes)
-    records = jax.jit(rollout)(keys, trained.params(), occupants)
+    records = rollout(keys, trained.params(), occupants)
     return jax.tree.map(lambda x: np.asarray(x).reshape(n, episodes, -1), records)
 
 

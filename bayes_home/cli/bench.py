@@ -61,11 +61,11 @@ def _frozen(homes: int, repeats: int) -> dict:
 
     from bayes_home.config import OccupantSpec, SimulationConfig
     from bayes_home.home import home_params
-    from bayes_home.occupants import make_rollout
+    from bayes_home.occupants import make_batched_rollout
 
     config = SimulationConfig(occupants=tuple(OccupantSpec.paper(n) for n in "abcde"))
     params = home_params(config.occupants, config.home, training=config.training)
-    rollout = jax.jit(jax.vmap(make_rollout(config.home, config.training), (0, None, 0)))
+    rollout = make_batched_rollout(config.home, config.training)
     keys = jax.random.split(jax.random.key(0), homes)
     occupants = jnp.arange(homes) % len(config.occupants)
     compile_s, run_s = _timed(lambda: rollout(keys, params, occupants).reward, repeats)

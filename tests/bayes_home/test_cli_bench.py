@@ -1,0 +1,46 @@
+"""`bayes-home bench`: the figures it prints and its bad-input error."""
+
+import argparse
+import json
+
+import pytest
+
+from bayes_home.cli import bench
+
+
+def _run(argv):
+    parser = argparse.ArgumentParser()
+    bench.add_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["bench", *argv])
+    return args.run(args)
+
+
+def test_json_reports_throughput_for_each_size(capsys):
+    assert (
+        _run(
+            [
+                "--homes",
+                "1",
+                "2",
+                "--filter-homes",
+                "8",
+                "--repeats",
+                "1",
+                "--skip-training",
+                "--json",
+            ]
+        )
+        == 0
+    )
+    figures = json.loads(capsys.readouterr().out)
+    assert [row["homes"] for row in figures["frozen"]] == [1, 2]
+    assert all(row["episodes_per_s"] > 0 and row["compile_s"] >= 0 for row in figures["frozen"])
+    assert figures["frozen"][0]["ratio_to_first"] == 1.0
+    assert figures["training"] == []
+    assert figures["belief_filter"]["homes"] == 8 and figures["belief_filter"]["updates_per_s"] > 0
+
+
+@pytest.mark.parametrize("argv", [["--repeats", "0"], ["--homes", "0"], ["--filter-homes", "0"]])
+def test_non_positive_sizes_are_refused(argv):
+    with pytest.raises(ValueError, match="must be whole numbers ≥ 1"):
+        _run([*argv, "--skip-training"])
