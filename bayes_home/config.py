@@ -130,6 +130,9 @@ class OccupantSpec:
         return cls(name=name, met=PAPER_OCCUPANT_MET[name], band=band)
 
 
+CLAMPED_BUTTON_RULES = ("never", "frozen", "always")  # HomeConfig.skip_clamped_buttons
+
+
 @dataclass(frozen=True)
 class HomeConfig:
     """The home: grid, thermal environment constants, episode timer and how an SHS acts."""
@@ -140,15 +143,19 @@ class HomeConfig:
     external_work: float = 0.0  # SPEC §2: wme = 0 met.
     max_steps: int = 140  # SPEC §1: the episode timer, in occupant primitive actions.
     shs_applied: bool = True  # SPEC §4 [choice]: False = shadow mode (scored, not applied).
-    # [choice] The occupant's TH option skips buttons the grid's end clamps to no change. Off by
-    # default: on, Experiment A measured N = 2 accuracy 0.90 instead of 1.00 (the occupants'
-    # humidity habits came out closer); off, a frozen occupant pushed to the edge by an SHS can
-    # press a clamped button until the timer (seen in 1 of 140 occupant-seed test cells).
-    skip_clamped_buttons: bool = False
+    # [choice] When the occupant's TH option skips buttons the grid's end clamps to no change:
+    # "never", "frozen" (only a trained, frozen occupant: it never learnt what to do where an SHS
+    # may push it, and pressed a clamped button until the timer in 2 of 140 occupant-seed test
+    # cells of Experiment A) or "always" (also while learning, which changes the habits it
+    # learns: Experiment A N = 2 accuracy 0.90 instead of 1.00). Default "frozen".
+    skip_clamped_buttons: str = "frozen"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
             _fail("home", "max_steps", self.max_steps, "a whole number of steps ≥ 1")
+        if self.skip_clamped_buttons not in CLAMPED_BUTTON_RULES:
+            _fail("home", "skip_clamped_buttons", self.skip_clamped_buttons,
+                  f"one of {list(CLAMPED_BUTTON_RULES)}")  # fmt: skip
         if not (math.isfinite(self.air_speed) and self.air_speed >= 0):
             _fail("home", "air_speed", self.air_speed, "a non-negative speed in m/s")
         if not math.isfinite(self.mean_radiant_temperature):

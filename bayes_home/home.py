@@ -17,8 +17,8 @@ Design choices, all documented in the README:
   activities are offered is shuffled per episode.
 - ``leave`` ends the activity level's episode (its target is the cost alone); ``continue`` at
   t = 39 is terminal for the activity level.
-- With ``HomeConfig.skip_clamped_buttons`` the TH-setting option never chooses a primitive the
-  grid's end would clamp to no change (off by default; README).
+- ``HomeConfig.skip_clamped_buttons`` says when the TH-setting option never chooses a primitive
+  the grid's end would clamp to no change: by default only for frozen occupants (README).
 - The TH-setting option lasts one primitive. Its value target is its cost (the occupant's effort,
   optionally shaped by the PMV improvement) plus the discounted change of the activity level's
   value it brings about; its own state has no progress t, so the change, not the value, is shared.
@@ -61,6 +61,7 @@ __all__ = [
     "home_params",
     "make_home",
     "initial_tables",
+    "undoes_shs_action",
 ]
 
 # Occupant primitives (index = code); TH primitives have the SHS's codes shifted by 2.
@@ -271,6 +272,13 @@ def _q_update(table, index, target, alpha):
     return table.at[index].add(alpha * (target - table[index]))
 
 
+def undoes_shs_action(shs_action, occupant_action) -> jax.Array:
+    """Whether the occupant's primitive reverses the SHS's move of the same step (e.g. SHS incT,
+    occupant decT). ``none`` is never undone."""
+    reverse = (jnp.asarray(shs_action) ^ 1) + 2  # incT <-> decT, incH <-> decH, as occupant codes
+    return (shs_action != SHS_NONE) & (occupant_action == reverse)
+
+
 def make_home(home: HomeConfig, training: TrainingConfig | None = None) -> Home:
     """Build the home's reset/step functions for a configuration (shapes fixed by Python ints)."""
     training = TrainingConfig() if training is None else training
@@ -379,10 +387,13 @@ def make_home(home: HomeConfig, training: TrainingConfig | None = None) -> Home:
         k = state.activity
         t = state.progress[k]
         choice = _epsilon_greedy(key_activity, tables.activity[i, k, t, t_index, h_index], epsilon)
-        # With home.skip_clamped_buttons the option only presses buttons that do something.
+        # Skipping clamped buttons, the option only presses buttons that do something.
+        skip = home.skip_clamped_buttons == "always" or (
+            home.skip_clamped_buttons == "frozen" and not learning
+        )
         movable = jnp.array(
             [t_index < n_t - 1, t_index > 0, h_index < n_h - 1, h_index > 0], dtype=bool
-        ) | (not home.skip_clamped_buttons)
+        ) | (not skip)
         th_action = _epsilon_greedy(
             key_setting, tables.setting[i, k, t_index, h_index], epsilon, movable
         )

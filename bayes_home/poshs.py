@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 
 from bayes_home.config import N_ACTIVITIES, HomeConfig
-from bayes_home.home import SHS_ACTIONS, SHS_NONE, HomeParams, make_home
+from bayes_home.home import SHS_ACTIONS, SHS_NONE, HomeParams, make_home, undoes_shs_action
 from inference.estimators import moments_to_preferences, moving_average_update
 from inference.filter import (
     FilterConfig,
@@ -261,7 +261,7 @@ def _make_episode(config: PoshsConfig, home: HomeConfig, applied: bool, learning
                 key_env, state, action, home_params
             )
             # The occupant undid the SHS's move (e.g. SHS incT, occupant decT): yield to it.
-            undone = (action != SHS_NONE) & (record.occupant_action == (action ^ 1) + 2)
+            undone = undoes_shs_action(action, record.occupant_action)
             overridden = overridden | (undone & config.yield_on_override)
             seen = record.valid & record.active
             belief = update_belief(

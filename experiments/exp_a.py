@@ -18,10 +18,8 @@ occupants are exactly the N trained on their own.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import functools
-import io
 import json
 import math
 import tomllib
@@ -41,16 +39,25 @@ from bayes_home.config import (
     TrainingConfig,
     config_from_table,
 )
-from bayes_home.occupants import TrainedOccupants, train_occupants
+from bayes_home.occupants import TrainedOccupants
 from bayes_home.poshs import REPRESENTATIONS, PoshsConfig, parameter_count, run_poshs
 from bayes_home.provenance import run_metadata, write_run_metadata
 from experiments import figures
+from experiments.common import (
+    OCCUPANT_CACHE,
+    csv_bytes,
+    curve_summary,
+    first_occupants,
+    identification_cell,
+    interval_summary,
+    load_unit,
+    save_unit,
+    scores_per_seed,
+    trained_occupants,
+)
 from experiments.metrics import (
     NEW,
     RocCurve,
-    accuracy_per_occupant,
-    f1_per_occupant,
-    interval_over_seeds,
     map_entries_to_occupants,
     mapped_labels,
     roc_curve,
@@ -310,17 +317,7 @@ def _poshs_runner(home: HomeConfig, config: PoshsConfig, train_episodes: int, te
     return jax.jit(jax.vmap(run))
 
 
-def _first_occupants(trained: TrainedOccupants, n: int) -> TrainedOccupants:
-    """The first ``n`` occupants of a trained set (each learnt alone, so this is exact)."""
-    config = dataclasses.replace(trained.config, occupants=trained.config.occupants[:n])
-    return trained._replace(
-        config=config,
-        tables=jax.tree.map(lambda table: table[:n], trained.tables),
-        training_metrics=jax.tree.map(lambda curve: curve[:n], trained.training_metrics),
-    )
-
-
-def _novelty_scores(pool, poshs: PoshsConfig, episode, active):
+def _noveltyscores_per_seed(pool, poshs: PoshsConfig, episode, active):
     """(JSD score, Bayes score) of one episode against the pool slots in ``active``."""
     activity, temperature, humidity, valid = episode
     moments = moments_from_observations(activity, temperature, humidity, valid, poshs.n_activities)
@@ -350,13 +347,15 @@ def _novelty_scores(pool, poshs: PoshsConfig, episode, active):
 
 
 @functools.partial(jax.jit, static_argnames="poshs")
-def _roc_scores(pool, poshs: PoshsConfig, episodes, occupant, entry_to_occupant):
+def _rocscores_per_seed(pool, poshs: PoshsConfig, episodes, occupant, entry_to_occupant):
     """Scores of test episodes against the final pool, and with the true occupant's entries
     (``entry_to_occupant == occupant``) removed."""
 
     def one(episode, true):
-        known = _novelty_scores(pool, poshs, episode, pool.active)
-        new = _novelty_scores(pool, poshs, episode, pool.active & (entry_to_occupant != true))
+        known = _noveltyscores_per_seed(pool, poshs, episode, pool.active)
+        new = _noveltyscores_per_seed(
+            pool, poshs, episode, pool.active & (entry_to_occupant != true)
+        )
         return known, new
 
     return jax.vmap(one)(episodes, occupant)
@@ -388,7 +387,7 @@ def _analyse_seed(log, pool, n_occupants: int, poshs: PoshsConfig) -> dict[str, 
     oracle_belief_true = np.take_along_axis(oracle_beliefs, true_test[:, None, None], axis=-1)[
         ..., 0
     ]
-    (jsd_known, bayes_known), (jsd_new, bayes_new) = _roc_scores(
+    (jsd_known, bayes_known), (jsd_new, bayes_new) = _rocscores_per_seed(
         pool, poshs, tuple(episodes), jnp.asarray(true_test), jnp.asarray(owners)
     )
     return {
@@ -414,7 +413,7 @@ def run_unit(unit: Unit, config: ExpAConfig, trained: Sequence[TrainedOccupants]
     """Run one unit: the POSHS on every seed at once (``trained``: one set per seed)."""
     n = unit.n_occupants
     poshs = unit.poshs_config(config)
-    homes = [_first_occupants(t, n).params() for t in trained]
+    homes = [first_occupants(t, n).params() for t in trained]
     home_params = jax.tree.map(lambda *parts: jnp.stack(parts), *homes)
     keys = jnp.stack(
         [jax.random.fold_in(jax.random.key(seed), _POSHS_KEY_SALT) for seed in config.seed_list]
@@ -435,62 +434,7 @@ def run_unit(unit: Unit, config: ExpAConfig, trained: Sequence[TrainedOccupants]
     )
 
 
-# -- unit files ------------------------------------------------------------------------------
-
-
-def _save_unit(path: Path, record: dict[str, Any], result: UnitResult) -> None:
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, record=json.dumps(record, sort_keys=True), **result._asdict())
-    atomic_write(path, buffer.getvalue())
-
-
-def _load_unit(path: Path, record: dict[str, Any]) -> UnitResult | None:
-    """The unit stored at ``path`` if it exists and was made with ``record``; else None."""
-    if not path.exists():
-        return None
-    with np.load(path) as data:
-        if str(data["record"]) != json.dumps(record, sort_keys=True):
-            return None
-        return UnitResult(**{name: data[name] for name in UnitResult._fields})
-
-
 # -- summary ---------------------------------------------------------------------------------
-
-
-def _interval(values) -> dict[str, Any]:
-    """``{"mean": m, "ci95": [low, high]}`` (``None`` bounds with one seed)."""
-    interval = interval_over_seeds(values)
-    bounds = [None if math.isnan(b) else b for b in (interval.low, interval.high)]
-    return {"mean": interval.mean, "ci95": bounds}
-
-
-def _curve(values) -> dict[str, Any]:
-    interval = interval_over_seeds(values)
-    return {
-        "mean": np.round(interval.mean, 5).tolist(),
-        "ci95_low": None if interval.seeds == 1 else np.round(interval.low, 5).tolist(),
-        "ci95_high": None if interval.seeds == 1 else np.round(interval.high, 5).tolist(),
-    }
-
-
-def _scores(true: np.ndarray, predicted: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Accuracy and F1 per seed and occupant, each (seeds, n)."""
-    accuracy = np.stack(
-        [accuracy_per_occupant(t, p, n) for t, p in zip(true, predicted, strict=True)]
-    )
-    f1 = np.stack([f1_per_occupant(t, p, n) for t, p in zip(true, predicted, strict=True)])
-    return accuracy, f1
-
-
-def _cell(accuracy: np.ndarray, f1: np.ndarray, letters: Sequence[str]) -> dict[str, Any]:
-    return {
-        "mean_accuracy": _interval(accuracy.mean(1)),
-        "mean_f1": _interval(f1.mean(1)),
-        "per_occupant": {
-            letter: {"accuracy": _interval(accuracy[:, i]), "f1": _interval(f1[:, i])}
-            for i, letter in enumerate(letters)
-        },
-    }
 
 
 def _test_labels(result: UnitResult) -> np.ndarray:
@@ -517,18 +461,22 @@ def summarise(config: ExpAConfig, results: dict[str, UnitResult]) -> dict[str, A
         n, key = unit.n_occupants, str(unit.n_occupants)
         letters = config.letters[:n]
         test = result.phase[0] == 1
-        poshs_accuracy, poshs_f1 = _scores(_test_labels(result), result.predicted[:, test], n)
-        oracle_accuracy, oracle_f1 = _scores(_test_labels(result), result.oracle_predicted, n)
+        poshs_accuracy, poshs_f1 = scores_per_seed(
+            _test_labels(result), result.predicted[:, test], n
+        )
+        oracle_accuracy, oracle_f1 = scores_per_seed(
+            _test_labels(result), result.oracle_predicted, n
+        )
         declared_new = (result.identified[:, test] == NEW).mean(1)
-        cell = _cell(poshs_accuracy, poshs_f1, letters) | {
-            "declared_new_at_test": _interval(declared_new),
-            "pool_size": _interval(result.pool_size),
-            "test_occupant_reward": _interval(result.occupant_reward[:, test].mean(1)),
-            "test_th_steps": _interval(result.th_steps[:, test].mean(1)),
-            "belief_in_true_occupant": _curve(result.belief_true),
+        cell = identification_cell(poshs_accuracy, poshs_f1, letters) | {
+            "declared_new_at_test": interval_summary(declared_new),
+            "pool_size": interval_summary(result.pool_size),
+            "test_occupant_reward": interval_summary(result.occupant_reward[:, test].mean(1)),
+            "test_th_steps": interval_summary(result.th_steps[:, test].mean(1)),
+            "belief_in_true_occupant": curve_summary(result.belief_true),
         }
-        oracle = _cell(oracle_accuracy, oracle_f1, letters) | {
-            "belief_in_true_occupant": _curve(result.oracle_belief_true)
+        oracle = identification_cell(oracle_accuracy, oracle_f1, letters) | {
+            "belief_in_true_occupant": curve_summary(result.oracle_belief_true)
         }
         summary.setdefault(unit.variant.name, {})[key] = cell
         summary.setdefault(unit.variant.oracle_name, {})[key] = oracle
@@ -598,16 +546,6 @@ def table_rows(config: ExpAConfig, summary: dict[str, Any]) -> list[dict[str, An
             row["seeds"] = config.seeds
             rows.append(row)
     return rows
-
-
-def _csv_bytes(rows: list[dict[str, Any]]) -> bytes:
-    buffer = io.StringIO()
-    if rows:
-        writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: "" if v is None else v for k, v in row.items()})
-    return buffer.getvalue().encode()
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
@@ -682,14 +620,6 @@ def _write_figures(config: ExpAConfig, results: dict[str, UnitResult], folder: P
 # -- the whole experiment --------------------------------------------------------------------
 
 
-def _train(config: ExpAConfig, band: float, seed: int, n: int) -> TrainedOccupants:
-    specs = tuple(OccupantSpec.paper(letter, band=band) for letter in config.letters[:n])
-    simulation = SimulationConfig(
-        home=config.home, occupants=specs, training=config.occupant_training
-    )
-    return train_occupants(seed, simulation)
-
-
 def run_exp_a(
     config: ExpAConfig,
     out: str | Path,
@@ -718,7 +648,7 @@ def run_exp_a(
 
     results: dict[str, UnitResult] = {}
     for unit in every_unit:
-        stored = _load_unit(unit_folder / f"{unit.name}.npz", unit.record(config))
+        stored = load_unit(unit_folder / f"{unit.name}.npz", unit.record(config), UnitResult)
         if stored is not None and (resume or unit not in selected):
             results[unit.name] = stored
     pending = [unit for unit in selected if unit.name not in results]
@@ -738,19 +668,21 @@ def run_exp_a(
             trained[band] = []
             for seed in config.seed_list:
                 bar.set_postfix_str(f"training {n} occupants, d={band}, seed {seed}")
-                trained[band].append(_train(config, band, seed, n))
+                trained[band].append(
+                    trained_occupants(config, band, seed, n, cache=Path(out) / OCCUPANT_CACHE)
+                )
                 bar.update()
         for unit in pending:
             bar.set_postfix_str(f"POSHS {unit.name}, {config.seeds} seeds")
             result = run_unit(unit, config, trained[unit.variant.band])
-            _save_unit(unit_folder / f"{unit.name}.npz", unit.record(config), result)
+            save_unit(unit_folder / f"{unit.name}.npz", unit.record(config), result)
             results[unit.name] = result
             bar.update()
 
     summary = summarise(config, results)
     atomic_write(folder / "summary.json", json.dumps(summary, indent=2).encode())
     rows = table_rows(config, summary)
-    atomic_write(folder / "table1_poshs.csv", _csv_bytes(rows))
+    atomic_write(folder / "table1_poshs.csv", csv_bytes(rows))
     figure_paths = _write_figures(config, results, folder)
     record = run_metadata(config.to_dict(), config.seed_list, command or [])
     record["units"] = sorted(results)

@@ -36,16 +36,21 @@ from inference.filter import (
     update_belief,
 )
 from inference.novelty import (
+    KS_ALPHA_LSTM,
+    KS_ALPHA_TRANSFORMER,
     TAU_MANY_OCCUPANTS,
     TAU_TWO_OCCUPANTS,
     NoveltyDecision,
     bayes_rule,
     jsd_rule,
+    ks_rule,
 )
 from inference.pool import Pool, load_pool, pool_from_dict, pool_to_dict, save_pool
 
 __all__ = [
     "COMBINE_METHODS",
+    "KS_ALPHA_LSTM",
+    "KS_ALPHA_TRANSFORMER",
     "DIVERGENCE_METHODS",
     "LIKELIHOODS",
     "MOVING_AVERAGE_WEIGHT",
@@ -69,6 +74,7 @@ __all__ = [
     "jsd_algorithm1",
     "jsd_gaussian",
     "jsd_rule",
+    "ks_rule",
     "ks_two_sample",
     "load_pool",
     "moments_from_observations",

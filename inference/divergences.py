@@ -114,20 +114,28 @@ def _kolmogorov_survival(x: Array, n_terms: int = 100) -> Array:
 
 
 @jax.jit
-def ks_two_sample(x: Array, y: Array) -> tuple[Array, Array]:
+def ks_two_sample(
+    x: Array, y: Array, x_mask: Array | None = None, y_mask: Array | None = None
+) -> tuple[Array, Array]:
     """Two-sample Kolmogorov-Smirnov test of 1-D samples ``x`` (n,) and ``y`` (m,), two-sided.
 
-    Returns (statistic D, p-value). D is exact (ties included), as scipy's ``ks_2samp``. The
-    p-value is asymptotic: the Kolmogorov distribution at ``sqrt(n m / (n + m)) D`` (scipy's
-    ``kstwobign``); ``ks_2samp``'s default exact p-value differs from it for small samples.
+    Optional boolean masks keep only some values of each sample (fixed shapes under jit; a sample
+    needs at least one kept value). Returns (statistic D, p-value). D is exact (ties included), as
+    scipy's ``ks_2samp``. The p-value is asymptotic: the Kolmogorov distribution at
+    ``sqrt(n m / (n + m)) D`` with n, m the kept counts (scipy's ``kstwobign``); ``ks_2samp``'s
+    default exact p-value differs from it for small samples.
     """
-    x = jnp.sort(jnp.asarray(x, dtype=jnp.result_type(float)))
-    y = jnp.sort(jnp.asarray(y, dtype=jnp.result_type(float)))
+    dtype = jnp.result_type(float)
+    x_mask = jnp.ones(x.shape, bool) if x_mask is None else x_mask
+    y_mask = jnp.ones(y.shape, bool) if y_mask is None else y_mask
+    n_x, n_y = x_mask.sum(), y_mask.sum()
+    x = jnp.sort(jnp.where(x_mask, jnp.asarray(x, dtype), jnp.inf))  # dropped values sort last
+    y = jnp.sort(jnp.where(y_mask, jnp.asarray(y, dtype), jnp.inf))
     pooled = jnp.concatenate([x, y])
-    cdf_x = jnp.searchsorted(x, pooled, side="right") / x.shape[0]
-    cdf_y = jnp.searchsorted(y, pooled, side="right") / y.shape[0]
+    cdf_x = jnp.minimum(jnp.searchsorted(x, pooled, side="right"), n_x) / n_x
+    cdf_y = jnp.minimum(jnp.searchsorted(y, pooled, side="right"), n_y) / n_y
     statistic = jnp.max(jnp.abs(cdf_x - cdf_y))
-    effective = x.shape[0] * y.shape[0] / (x.shape[0] + y.shape[0])
+    effective = n_x * n_y / (n_x + n_y)
     return statistic, _kolmogorov_survival(jnp.sqrt(effective) * statistic)
 
 

@@ -1,4 +1,5 @@
-"""End-of-episode new-occupant rules: the paper's JSD threshold and Bayesian model comparison.
+"""End-of-episode new-occupant rules: the paper's JSD threshold, Bayesian model comparison, and
+the neural baselines' Kolmogorov–Smirnov test of embeddings.
 
 Both return a ``NoveltyDecision``: the decision, a continuous score (larger = more likely new,
 for ROC curves over the threshold) and the closest known occupant.
@@ -12,21 +13,27 @@ import jax.numpy as jnp
 from jax import Array
 from jax.scipy.special import logsumexp
 
-from inference.divergences import preference_divergence
+from inference.divergences import ks_two_sample, preference_divergence
 from inference.estimators import moments_from_observations, nig_log_marginal_likelihood
 from inference.filter import FilterConfig, episode_log_evidence, filter_params
 from models import Preferences
 
 __all__ = [
+    "EMBEDDING_SAMPLES",
+    "KS_ALPHA_LSTM",
+    "KS_ALPHA_TRANSFORMER",
     "TAU_MANY_OCCUPANTS",
     "TAU_TWO_OCCUPANTS",
     "NoveltyDecision",
     "bayes_rule",
     "jsd_rule",
+    "ks_rule",
 ]
 
 TAU_TWO_OCCUPANTS = 0.13  # tau_JSD with 2 occupants (paper, SPEC section 5)
 TAU_MANY_OCCUPANTS = 0.20  # tau_JSD for 12d with more occupants (paper, SPEC section 5)
+KS_ALPHA_LSTM = 0.18  # KS significance level of the LSTM baseline (paper, SPEC section 7)
+KS_ALPHA_TRANSFORMER = 0.11  # ... of the Transformer baseline (paper, SPEC section 7)
 
 
 class NoveltyDecision(NamedTuple):
@@ -125,3 +132,60 @@ def bayes_rule(
     return NoveltyDecision(
         is_new=score > threshold, score=score, closest=jnp.argmax(log_known).astype(jnp.int32)
     )
+
+
+EMBEDDING_SAMPLES = ("steps", "components")
+
+
+@partial(jax.jit, static_argnames=("samples",))
+def ks_rule(
+    embeddings: Array,
+    mask: Array,
+    pool_embeddings: Array,
+    pool_mask: Array,
+    alpha: float = KS_ALPHA_LSTM,
+    *,
+    active: Array | None = None,
+    samples: str = "steps",
+) -> NoveltyDecision:
+    """The neural baselines' rule (SPEC §7): two-sample KS tests of an episode's embeddings
+    against each stored episode's; p ≤ ``alpha`` means a different occupant.
+
+    ``embeddings`` (S, E) after each step with ``mask`` (S,) marking the steps that count (the
+    valid ones); the pool (n_occupants, S, E) and (n_occupants, S); ``active`` (n_occupants,)
+    marks used slots. What the test compares (``samples``):
+
+    - ``"steps"`` [choice, default]: for each embedding component, its values over the episode's
+      kept steps against the stored episode's; D and p are the medians over components.
+    - ``"components"`` (the paper): the E components of the embedding at the last kept step
+      against the stored one's, as two samples of E values. A permutation of the components
+      leaves this test unchanged, and layer-normalised or saturated embeddings of different
+      occupants share their spread of values, so it rarely tells occupants apart (README).
+
+    New when every known occupant differs (or none is known). ``closest`` is the known occupant
+    with the smallest D; ``score`` is −log10 of the largest p-value (larger = more likely new;
+    the log keeps p-values far below α apart, floored at 1e-30).
+    """
+    if samples not in EMBEDDING_SAMPLES:
+        raise ValueError(f"samples={samples!r}: allowed {EMBEDDING_SAMPLES}")
+
+    def last_kept(sequence, kept):
+        positions = jnp.arange(kept.shape[0])
+        return sequence[jnp.max(jnp.where(kept, positions, 0))]
+
+    def test(stored, stored_mask):
+        if samples == "components":
+            return ks_two_sample(last_kept(embeddings, mask), last_kept(stored, stored_mask))
+        statistic, p_value = jax.vmap(ks_two_sample, in_axes=(1, 1, None, None))(
+            embeddings, stored, mask, stored_mask
+        )
+        return jnp.median(statistic), jnp.median(p_value)
+
+    statistics, p_values = jax.vmap(test)(pool_embeddings, pool_mask)
+    known = _active_mask(active, pool_embeddings.shape[0])
+    p_values = jnp.where(known, p_values, 0.0)
+    best_p = jnp.max(p_values)
+    closest = jnp.argmin(jnp.where(known, statistics, jnp.inf)).astype(jnp.int32)
+    is_new = ~known.any() | (best_p <= alpha)
+    score = -jnp.log10(jnp.maximum(best_p, 1e-30))
+    return NoveltyDecision(is_new=is_new, score=score, closest=closest)

@@ -97,6 +97,7 @@ class QOutput(NamedTuple):
 
     q_values: jax.Array  # (S, 5), Q of each SHS action at each step
     embedding: jax.Array  # (E,), the sequence's embedding at its last unmasked step
+    step_embeddings: jax.Array  # (S, E), the embedding after each step (masked steps repeat)
 
 
 def _check_positive(owner: str, name: str, value) -> None:
@@ -110,8 +111,9 @@ def _last_index(mask: jax.Array) -> jax.Array:
     return jnp.max(jnp.where(mask, positions, 0))
 
 
-def _output(head: eqx.nn.Linear, hidden: jax.Array, output_relu: bool) -> jax.Array:
-    q_values = jax.vmap(head)(hidden)
+def _q_values(head: eqx.nn.Linear, hidden: jax.Array, output_relu: bool) -> jax.Array:
+    """Q-values (5,) of one step from its (hidden,) features; the paper's ReLU optional."""
+    q_values = head(hidden)
     return jax.nn.relu(q_values) if output_relu else q_values
 
 
@@ -155,9 +157,25 @@ class LstmQNetwork(eqx.Module):
             carry = jax.tree.map(lambda n, o: jnp.where(keep_t, n, o), new, carry)
             return carry, carry[0]
 
-        zeros = jnp.zeros(self.cell.hidden_size, features.dtype)
-        (last_hidden, _), hidden = jax.lax.scan(step, (zeros, zeros), (convolved, mask))
-        return QOutput(_output(self.head, jnp.tanh(hidden), self.output_relu), last_hidden)
+        (last_hidden, _), hidden = jax.lax.scan(step, self.init_cache(), (convolved, mask))
+        q_values = jax.vmap(lambda h: _q_values(self.head, h, self.output_relu))(jnp.tanh(hidden))
+        return QOutput(q_values, last_hidden, hidden)
+
+    def init_cache(self) -> tuple[jax.Array, jax.Array]:
+        """The LSTM state (h, c) before the first step: zeros."""
+        zeros = jnp.zeros(self.cell.hidden_size, jnp.float32)
+        return zeros, zeros
+
+    def step(self, cache, position, x: jax.Array) -> tuple[tuple[jax.Array, jax.Array], jax.Array]:
+        """One step of acting: the new (h, c) and the Q-values (5,) of step ``position``.
+
+        Stepping through a sequence gives exactly the Q-values of ``__call__`` on it (unmasked);
+        ``position`` is unused (the LSTM's state carries the past).
+        """
+        del position
+        convolved = jax.nn.relu(self.conv(x[:, None]))[:, 0]
+        cache = self.cell(convolved, cache)
+        return cache, _q_values(self.head, jnp.tanh(cache[0]), self.output_relu)
 
 
 class CausalSelfAttention(eqx.Module):
@@ -175,6 +193,21 @@ class CausalSelfAttention(eqx.Module):
             eqx.nn.Linear(width, width, key=k) for k in keys
         )
         self.heads = heads
+
+    def step(self, cache, position, x: jax.Array):
+        """Attention output (width,) of step ``position`` given the keys and values of the steps
+        before it in ``cache`` ((max_length, width) each); returns the updated cache too."""
+        keys, values = cache
+        keys = keys.at[position].set(self.to_key(x))
+        values = values.at[position].set(self.to_value(x))
+        heads = self.heads
+        q = self.to_query(x).reshape(heads, -1)
+        scores = jnp.einsum("hd,thd->ht", q, keys.reshape(keys.shape[0], heads, -1))
+        scores = scores / math.sqrt(x.shape[0] // heads)
+        allowed = jnp.arange(keys.shape[0]) <= position
+        weights = jax.nn.softmax(jnp.where(allowed[None], scores, -jnp.inf), axis=-1)
+        attended = jnp.einsum("ht,thd->hd", weights, values.reshape(values.shape[0], heads, -1))
+        return (keys, values), self.to_output(attended.reshape(-1))
 
     def __call__(self, x: jax.Array, mask: jax.Array) -> jax.Array:
         length, width = x.shape
@@ -253,12 +286,33 @@ class TransformerQNetwork(eqx.Module):
         assert length <= self.positions.shape[0], (length, self.positions.shape)
         mask = jnp.ones(length, bool) if mask is None else mask
         x = jax.vmap(self.input_layer)(features) + self.positions[:length]
-        x = jax.vmap(self.attention_norm)(x + self.attention(x, mask))
-        hidden = jax.vmap(self.feedforward_out)(jax.nn.relu(jax.vmap(self.feedforward_in)(x)))
-        encoded = jax.vmap(self.feedforward_norm)(x + hidden)
-        normed = jax.vmap(self.output_norm)(jax.nn.relu(encoded))
-        q_values = _output(self.head, normed, self.output_relu)
-        return QOutput(q_values, encoded[_last_index(mask)])
+        encoded = jax.vmap(self._after_attention)(x, self.attention(x, mask))
+        q_values = jax.vmap(self._q_values)(encoded)
+        return QOutput(q_values, encoded[_last_index(mask)], encoded)
+
+    def _after_attention(self, x: jax.Array, attended: jax.Array) -> jax.Array:
+        """The rest of the encoder block at one step: (width,) → encoder output (width,)."""
+        x = self.attention_norm(x + attended)
+        hidden = self.feedforward_out(jax.nn.relu(self.feedforward_in(x)))
+        return self.feedforward_norm(x + hidden)
+
+    def _q_values(self, encoded: jax.Array) -> jax.Array:
+        return _q_values(self.head, self.output_norm(jax.nn.relu(encoded)), self.output_relu)
+
+    def init_cache(self) -> tuple[jax.Array, jax.Array]:
+        """Attention keys and values of the steps seen so far: zeros, (max_length, width) each."""
+        zeros = jnp.zeros(self.positions.shape, jnp.float32)
+        return zeros, zeros
+
+    def step(self, cache, position, x: jax.Array) -> tuple[tuple[jax.Array, jax.Array], jax.Array]:
+        """One step of acting: the updated key/value cache and the Q-values (5,) at ``position``.
+
+        Stepping through a sequence gives the Q-values of ``__call__`` on it (unmasked), at the
+        cost of one step's attention instead of the whole sequence's.
+        """
+        x = self.input_layer(x) + self.positions[position]
+        cache, attended = self.attention.step(cache, position, x)
+        return cache, self._q_values(self._after_attention(x, attended))
 
 
 def parameter_count(model) -> int:

@@ -198,7 +198,7 @@ class LookupQ(eqx.Module):
     scale: jax.Array
 
     def __call__(self, features, mask=None):
-        return QOutput(self.scale * features, features[-1])
+        return QOutput(self.scale * features, features[-1], features)
 
 
 def test_td_loss_hand_computed(rng):

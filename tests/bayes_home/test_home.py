@@ -168,7 +168,8 @@ def spec_rewards(activities, progress):
 
 def test_timer_ends_an_episode_that_never_finishes():
     always_set = np.full((3, 40), SET_TH)
-    _, record, done, states, _ = run_episode(forced_tables(always_set, INC_T))
+    home = dataclasses.replace(HOME, skip_clamped_buttons="never")
+    _, record, done, states, _ = run_episode(forced_tables(always_set, INC_T, home), home=home)
     # SPEC §1: 140 steps and the episode is over, exactly at the 140th.
     assert not done[:139].any() and done[139:].all()
     assert record.active[:140].all() and not record.active[140:].any()
@@ -179,9 +180,10 @@ def test_timer_ends_an_episode_that_never_finishes():
     assert np.all(states.progress == 0)
 
 
-def test_an_occupant_that_skips_clamped_buttons_never_presses_one():
+@pytest.mark.parametrize("rule", ["frozen", "always"])
+def test_an_occupant_that_skips_clamped_buttons_never_presses_one(rule):
     always_set = np.full((3, 40), SET_TH)
-    home = dataclasses.replace(HOME, skip_clamped_buttons=True)
+    home = dataclasses.replace(HOME, skip_clamped_buttons=rule)  # frozen: run_episode is frozen
     _, record, _, _, _ = run_episode(forced_tables(always_set, INC_T, home), home=home)
     # Up to 29 °C it presses incT; there incT would change nothing, so it presses another button.
     assert np.all(record.occupant_action[:11] == OCCUPANT_ACTIONS.index("incT"))
@@ -189,6 +191,22 @@ def test_an_occupant_that_skips_clamped_buttons_never_presses_one():
     at_top = record.active & (record.temperature == 29)
     assert at_top.sum() > 40  # it comes back up after each step down
     assert not np.any(record.occupant_action[at_top] == OCCUPANT_ACTIONS.index("incT"))
+
+
+@pytest.mark.parametrize(("rule", "presses_clamped"), [("frozen", True), ("always", False)])
+def test_a_learning_occupant_skips_clamped_buttons_only_when_always(rule, presses_clamped):
+    home = dataclasses.replace(HOME, skip_clamped_buttons=rule)
+    params = home_params((UNFUSSY,), home, forced_tables(np.full((3, 40), SET_TH), INC_T, home))
+    env = make_home(home)
+    _, state = env.reset(jax.random.key(0), params, 0)
+    state = state._replace(temperature_index=jnp.int32(home.grid.n_temperatures - 1))
+    _, _, record, _ = env.transition(jax.random.key(1), state, SHS_NONE, params, 0.0, 0.1, True)
+    assert (int(record.occupant_action) == OCCUPANT_ACTIONS.index("incT")) == presses_clamped
+
+
+def test_clamped_button_rule_is_checked():
+    with pytest.raises(ValueError, match="skip_clamped_buttons.*'never', 'frozen', 'always'"):
+        dataclasses.replace(HOME, skip_clamped_buttons=True)
 
 
 def test_padding_after_done_is_inactive_and_changes_nothing():

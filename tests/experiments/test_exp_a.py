@@ -10,15 +10,13 @@ import pytest
 
 from bayes_home.config import OccupantSpec, SimulationConfig, TrainingConfig
 from bayes_home.occupants import train_occupants
+from experiments.common import first_occupants, load_unit, save_unit
 from experiments.exp_a import (
     DEFAULT_CONFIG,
     PAPER_TABLE1_POSHS,
     ExpAConfig,
     Unit,
     Variant,
-    _first_occupants,
-    _load_unit,
-    _save_unit,
     load_exp_a_config,
     run_exp_a,
 )
@@ -94,12 +92,12 @@ def test_toml_rejects_unknown_keys(tmp_path):
     assert load_exp_a_config(path).variants == (Variant(occupants=(2,)),)
 
 
-def test_the_first_occupants_of_a_larger_set_are_those_trained_alone():
+def test_thefirst_occupants_of_a_larger_set_are_those_trained_alone():
     training = TrainingConfig(episodes=25, chunk_episodes=25)
     specs = tuple(OccupantSpec.paper(letter) for letter in "abc")
     three = train_occupants(4, SimulationConfig(occupants=specs, training=training))
     two = train_occupants(4, SimulationConfig(occupants=specs[:2], training=training))
-    sliced = _first_occupants(three, 2)
+    sliced = first_occupants(three, 2)
     assert sliced.config == two.config
     for ours, alone in zip(
         jax.tree.leaves(sliced.tables), jax.tree.leaves(two.tables), strict=True
@@ -199,11 +197,11 @@ def test_a_unit_made_with_other_settings_is_not_reused(tiny_config, tiny_run, tm
 
         result = UnitResult(**{name: data[name] for name in UnitResult._fields})
     path = tmp_path / "unit.npz"
-    _save_unit(path, unit.record(tiny_config), result)
-    assert _load_unit(path, unit.record(tiny_config)) is not None
+    save_unit(path, unit.record(tiny_config), result)
+    assert load_unit(path, unit.record(tiny_config), UnitResult) is not None
     other = dataclasses.replace(tiny_config, train_episodes=21)
-    assert _load_unit(path, unit.record(other)) is None
-    assert _load_unit(tmp_path / "missing.npz", unit.record(tiny_config)) is None
+    assert load_unit(path, unit.record(other), UnitResult) is None
+    assert load_unit(tmp_path / "missing.npz", unit.record(tiny_config), UnitResult) is None
 
 
 def test_unknown_unit_names_are_rejected(tiny_config, tmp_path):

@@ -105,6 +105,18 @@ def test_ks_large_samples_agree_with_scipy_asymptotic(rng):
     assert float(same) == 1.0
 
 
+def test_masked_ks_equals_ks_of_the_kept_values(rng):
+    x, y = rng.normal(0, 1, 60), rng.normal(0.3, 1.5, 45)
+    x_mask, y_mask = rng.random(60) < 0.7, rng.random(45) < 0.5
+    masked = ks_two_sample(jnp.asarray(x), jnp.asarray(y), jnp.asarray(x_mask), jnp.asarray(y_mask))
+    kept = ks_two_sample(jnp.asarray(x[x_mask]), jnp.asarray(y[y_mask]))
+    # the same sorted counts either way: equal up to float32 rounding of the count ratios
+    np.testing.assert_allclose(np.asarray(masked), np.asarray(kept), atol=1e-6)
+    assert float(masked[0]) == pytest.approx(
+        stats.ks_2samp(x[x_mask], y[y_mask]).statistic, abs=1e-6
+    )
+
+
 def cells(mean, std):
     return Preferences(mean=jnp.asarray(mean, dtype=float), std=jnp.asarray(std, dtype=float))
 
