@@ -1,4 +1,5 @@
-"""Figures of Experiment A from plain arrays: training accuracy (Fig. 2), belief (Fig. 3), ROC.
+"""Figures of the experiments from plain arrays: training accuracy (Fig. 2), belief (Fig. 3),
+the new-occupant ROC, TH-setting steps per SHS (Fig. 4) and training loss (Fig. 5).
 
 Every function takes NumPy arrays (no experiment objects), builds a ``matplotlib.figure.Figure``
 without pyplot's global state, and ``save_figure`` writes it atomically as PNG. Bands are the
@@ -20,6 +21,8 @@ from inference.files import atomic_write
 __all__ = [
     "SMOOTHING_EPISODES",
     "belief_figure",
+    "grouped_bar_figure",
+    "loss_figure",
     "roc_figure",
     "save_figure",
     "smooth",
@@ -118,6 +121,53 @@ def roc_figure(curves: Mapping[str, RocCurve], title: str = "") -> Figure:
     axes.set_title(title)
     axes.grid(alpha=0.3)
     axes.legend(loc="lower right")
+    figure.tight_layout()
+    return figure
+
+
+def grouped_bar_figure(
+    groups: Mapping[str, Mapping[str, np.ndarray]], ylabel: str, title: str = ""
+) -> Figure:
+    """Fig. 4 style: one group of bars per key of ``groups`` (e.g. "N = 2"), one bar per label
+    (e.g. "without SHS", "POSHS"), height = mean over seeds of ``groups[group][label]`` (n_seeds,)
+    with its 95% interval as an error bar."""
+    labels = list(dict.fromkeys(label for bars in groups.values() for label in bars))
+    figure = Figure(figsize=(1.6 + 1.5 * max(len(groups), 1), 4.0))
+    axes = figure.add_subplot()
+    width = 0.8 / max(len(labels), 1)
+    for j, label in enumerate(labels):
+        x, heights, errors = [], [], []
+        for i, bars in enumerate(groups.values()):
+            if label not in bars:
+                continue
+            interval = interval_over_seeds(np.asarray(bars[label], dtype=float))
+            x.append(i + (j - (len(labels) - 1) / 2) * width)
+            heights.append(interval.mean)
+            errors.append(0.0 if interval.seeds == 1 else interval.high - interval.mean)
+        axes.bar(x, heights, width, yerr=errors, capsize=3, label=label)
+    axes.set_xticks(range(len(groups)), list(groups))
+    axes.set_ylabel(ylabel)
+    axes.set_title(title)
+    axes.grid(alpha=0.3, axis="y")
+    axes.legend(loc="upper left", fontsize="small")
+    figure.tight_layout()
+    return figure
+
+
+def loss_figure(curves: Mapping[str, np.ndarray], title: str = "", window: int = 5) -> Figure:
+    """Fig. 5: training loss per episode, one curve per label (e.g. "N = 2"); ``curves[label]``
+    (n_seeds, n_episodes), each seed smoothed over ``window`` episodes, band = 95% over seeds."""
+    figure = Figure(figsize=(6.4, 4.0))
+    axes = figure.add_subplot()
+    for label, values in curves.items():
+        values = np.asarray(values, dtype=float)
+        _band(axes, np.arange(1, values.shape[1] + 1), smooth(values, window), label)
+    axes.set_xlabel("training episode")
+    axes.set_ylabel("mean TD loss (MSE) of the episode's updates")
+    axes.set_yscale("log")
+    axes.set_title(title)
+    axes.grid(alpha=0.3)
+    axes.legend(loc="upper right")
     figure.tight_layout()
     return figure
 

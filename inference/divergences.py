@@ -126,15 +126,21 @@ def ks_two_sample(
     default exact p-value differs from it for small samples.
     """
     dtype = jnp.result_type(float)
-    x_mask = jnp.ones(x.shape, bool) if x_mask is None else x_mask
-    y_mask = jnp.ones(y.shape, bool) if y_mask is None else y_mask
+    x_mask = jnp.ones(x.shape, bool) if x_mask is None else jnp.asarray(x_mask, bool)
+    y_mask = jnp.ones(y.shape, bool) if y_mask is None else jnp.asarray(y_mask, bool)
     n_x, n_y = x_mask.sum(), y_mask.sum()
-    x = jnp.sort(jnp.where(x_mask, jnp.asarray(x, dtype), jnp.inf))  # dropped values sort last
-    y = jnp.sort(jnp.where(y_mask, jnp.asarray(y, dtype), jnp.inf))
-    pooled = jnp.concatenate([x, y])
-    cdf_x = jnp.minimum(jnp.searchsorted(x, pooled, side="right"), n_x) / n_x
-    cdf_y = jnp.minimum(jnp.searchsorted(y, pooled, side="right"), n_y) / n_y
-    statistic = jnp.max(jnp.abs(cdf_x - cdf_y))
+    # One sort of the pooled values; each value steps its own sample's empirical CDF. The CDFs
+    # are compared after the last of each run of tied values (where both have counted it).
+    values = jnp.concatenate([jnp.asarray(x, dtype), jnp.asarray(y, dtype)])
+    kept = jnp.concatenate([x_mask, y_mask])
+    from_x = jnp.arange(values.shape[0]) < x.shape[0]
+    values = jnp.where(kept, values, jnp.inf)  # dropped values sort last and weigh nothing
+    order = jnp.argsort(values)
+    values, kept, from_x = values[order], kept[order], from_x[order]
+    cdf_x = jnp.cumsum(kept & from_x) / n_x
+    cdf_y = jnp.cumsum(kept & ~from_x) / n_y
+    run_ends = jnp.append(values[1:] != values[:-1], True)
+    statistic = jnp.max(jnp.where(run_ends, jnp.abs(cdf_x - cdf_y), 0.0))
     effective = n_x * n_y / (n_x + n_y)
     return statistic, _kolmogorov_survival(jnp.sqrt(effective) * statistic)
 

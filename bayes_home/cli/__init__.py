@@ -8,9 +8,9 @@ from bayes_home import __version__
 
 def _subcommand_modules():
     """The modules that define subcommands, imported lazily so ``--help`` stays fast."""
-    from bayes_home.cli import bench, diagnose, identify, reproduce, simulate
+    from bayes_home.cli import bench, diagnose, identify, report, reproduce, simulate
 
-    return [simulate, identify, diagnose, reproduce, bench]
+    return [simulate, identify, diagnose, reproduce, report, bench]
 
 
 def build_parser() -> argparse.ArgumentParser:

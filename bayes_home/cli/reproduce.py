@@ -6,7 +6,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-__all__ = ["add_parser", "run_exp_a_command"]
+__all__ = ["add_parser", "run_all_command", "run_exp_a_command", "run_neural_command"]
 
 _EXP_A_DESCRIPTION = """\
 Experiment A of the paper (Section 5): how well the POSHS identifies who is home from the
@@ -27,6 +27,32 @@ Writes into OUT/exp_a/:
   units/                     raw results of each finished cell (used by --resume)
 """
 
+_NEURAL_DESCRIPTION = """\
+Experiment {letter} of the paper (Section 5): the {title} baseline beside the POSHS. For every
+seed the occupants a … e are trained alone (or read from OUT/occupants/), then for N = 2, 3,
+4, 5: each occupant alone (50 episodes), the POSHS (Experiment A's protocol) and the {title}
+Q-network (175 training episodes in shadow mode, 50 test episodes per occupant with its action
+applied; the occupant identified by KS tests of the network's embeddings). All seeds of a cell
+run at once; two cells at a time.
+
+Writes into OUT/{folder}/:
+  summary.json          every score as mean and 95% Student-t interval over seeds
+  table1_{network}.csv{pad}Table 1 ({title}): accuracy and F1 per occupant and their
+                        mean, the paper's beside
+  table2_rewards.csv    Table 2: occupant reward (and TH-setting steps) without SHS, with the
+                        POSHS and with the {title}, paper beside
+  fig4_th_steps.png     Fig. 4: TH-setting steps per test episode, per SHS and N
+  fig5_loss.png         Fig. 5: the network's training loss per episode, per N
+  run.json              resolved config, seeds, package versions, git revision
+  units/                raw results of each finished cell (used by --resume)
+"""
+
+_ALL_DESCRIPTION = """\
+Experiments A, B and C one after another into OUT/ (exp_a/, exp_b/, exp_c/, occupants/ shared
+by all three), then the report OUT/report.md with every table and figure beside the paper's.
+--seeds and --occupants apply to every experiment; --resume skips finished cells.
+"""
+
 _EXP_A_EPILOG = """\
 examples:
   bayes-home reproduce exp-a
@@ -35,11 +61,44 @@ examples:
 """
 
 
+def _add_common_options(parser, default_seeds: str, episodes: str) -> None:
+    """The options every experiment shares."""
+    parser.add_argument(
+        "--occupants",
+        type=int,
+        nargs="+",
+        metavar="N",
+        help="numbers of occupants to run (default: those of the config, 2 3 4 5)",
+    )
+    parser.add_argument("--seeds", type=int, help=f"number of seeds (default {default_seeds})")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs"),
+        help="output folder (default: runs)",
+    )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="reuse cells already finished in OUT/<experiment>/units/ with the same settings",
+    )
+    parser.add_argument("--train-episodes", type=int, help=f"SHS training episodes ({episodes})")
+    parser.add_argument(
+        "--test-episodes", type=int, help="SHS test episodes per occupant (default 50)"
+    )
+    parser.add_argument(
+        "--occupant-episodes",
+        type=int,
+        help="episodes each occupant trains alone before the experiment (default 350)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
 def add_parser(subparsers) -> None:
     """Register ``reproduce`` and its experiments."""
     parser = subparsers.add_parser(
         "reproduce",
-        help="run one of the paper's experiments (tables, figures, many seeds)",
+        help="run the paper's experiments (tables, figures, many seeds)",
         description="Reproduce an experiment of the paper with many seeds.",
     )
     experiments = parser.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
@@ -50,48 +109,55 @@ def add_parser(subparsers) -> None:
         epilog=_EXP_A_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    exp_a.add_argument(
-        "--occupants",
-        type=int,
-        nargs="+",
-        metavar="N",
-        help="numbers of occupants to run (default: those of the config, 2 3 4 5)",
-    )
-    exp_a.add_argument("--seeds", type=int, help="number of seeds (default 10)")
-    exp_a.add_argument(
-        "--out",
-        type=Path,
-        default=Path("runs"),
-        help="output folder; results go to OUT/exp_a/ (default: runs)",
-    )
-    exp_a.add_argument(
-        "--resume",
-        action="store_true",
-        help="reuse cells already finished in OUT/exp_a/units/ with the same settings",
-    )
+    _add_common_options(exp_a, "10", "default 150")
     exp_a.add_argument(
         "--config", type=Path, help="experiment TOML (default: the packaged exp_a.toml)"
     )
-    exp_a.add_argument("--train-episodes", type=int, help="POSHS training episodes (default 150)")
-    exp_a.add_argument(
-        "--test-episodes", type=int, help="POSHS test episodes per occupant (default 50)"
-    )
-    exp_a.add_argument(
-        "--occupant-episodes",
-        type=int,
-        help="episodes each occupant trains alone before the experiment (default 350)",
-    )
-    exp_a.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     exp_a.set_defaults(run=run_exp_a_command)
+    for name, letter, title, network in (
+        ("exp-b", "B", "LSTM", "lstm"),
+        ("exp-c", "C", "Transformer", "transformer"),
+    ):
+        folder = name.replace("-", "_")
+        command = experiments.add_parser(
+            name,
+            help=f"Experiment {letter}: the {title} baseline (Table 1, Table 2, Figs. 4 and 5)",
+            description=_NEURAL_DESCRIPTION.format(
+                letter=letter,
+                title=title,
+                folder=folder,
+                network=network,
+                pad=" " * max(1, 22 - len(f"table1_{network}.csv")),
+            ),  # fmt: skip
+            epilog=(
+                f"examples:\n  bayes-home reproduce {name}\n"
+                f"  bayes-home reproduce {name} --occupants 2 --seeds 2 --out results\n"
+                f"  bayes-home reproduce {name} --resume     # after an interruption"
+            ),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        _add_common_options(command, "5", "default 175")
+        command.add_argument(
+            "--config", type=Path, help=f"experiment TOML (default: the packaged {folder}.toml)"
+        )
+        command.set_defaults(run=run_neural_command, network=network)
+    every = experiments.add_parser(
+        "all",
+        help="Experiments A, B and C, then the report (OUT/report.md)",
+        description=_ALL_DESCRIPTION,
+        epilog=(
+            "examples:\n  bayes-home reproduce all --seeds 5\n"
+            "  bayes-home reproduce all --resume     # after an interruption"
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_common_options(every, "10 for A, 5 for B and C", "defaults 150 / 175")
+    every.set_defaults(run=run_all_command)
 
 
-def run_exp_a_command(args: argparse.Namespace) -> int:
-    """Resolve the configuration from the TOML file and the options, then run Experiment A."""
-    from experiments.exp_a import DEFAULT_CONFIG, load_exp_a_config, run_exp_a
-
-    config = load_exp_a_config(args.config or DEFAULT_CONFIG)
-    config = config.restrict(args.occupants, args.seeds)
-    overrides = {
+def _overrides(args: argparse.Namespace, config):
+    """The config with the command line's episode counts applied."""
+    changes = {
         name: value
         for name, value in (
             ("train_episodes", args.train_episodes),
@@ -100,10 +166,18 @@ def run_exp_a_command(args: argparse.Namespace) -> int:
         if value is not None
     }
     if args.occupant_episodes is not None:
-        overrides["occupant_training"] = dataclasses.replace(
+        changes["occupant_training"] = dataclasses.replace(
             config.occupant_training, episodes=args.occupant_episodes
         )
-    config = dataclasses.replace(config, **overrides)
+    return dataclasses.replace(config, **changes)
+
+
+def run_exp_a_command(args: argparse.Namespace) -> int:
+    """Resolve the configuration from the TOML file and the options, then run Experiment A."""
+    from experiments.exp_a import DEFAULT_CONFIG, load_exp_a_config, run_exp_a
+
+    config = load_exp_a_config(getattr(args, "config", None) or DEFAULT_CONFIG)
+    config = _overrides(args, config.restrict(args.occupants, args.seeds))
     run_exp_a(
         config,
         args.out,
@@ -111,6 +185,46 @@ def run_exp_a_command(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         command=_command_line(args),
     )
+    return 0
+
+
+def run_neural_command(args: argparse.Namespace) -> int:
+    """Resolve the configuration, then run Experiment B (LSTM) or C (Transformer)."""
+    from experiments.exp_bc import (
+        default_config,
+        load_neural_experiment_config,
+        run_neural_experiment,
+    )
+
+    config_path = getattr(args, "config", None)
+    if config_path is None:
+        config = default_config(args.network)
+    else:
+        config = load_neural_experiment_config(config_path)
+        if config.network != args.network:
+            raise ValueError(
+                f"{config_path}: neural.network = {config.network!r}, but "
+                f"reproduce {args.experiment} runs {args.network!r}"
+            )
+    config = _overrides(args, config.restrict(args.occupants, args.seeds))
+    run_neural_experiment(
+        config,
+        args.out,
+        resume=args.resume,
+        progress=not args.no_progress,
+        command=_command_line(args),
+    )
+    return 0
+
+
+def run_all_command(args: argparse.Namespace) -> int:
+    """Experiments A, B and C into the same folder, then the report."""
+    run_exp_a_command(args)
+    for network in ("lstm", "transformer"):
+        run_neural_command(argparse.Namespace(**{**vars(args), "network": network}))
+    from experiments.report import write_report
+
+    print(f"wrote {write_report(args.out)}")
     return 0
 
 

@@ -3,13 +3,16 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy import stats
 
 from inference import (
+    KS_ALPHA_LSTM,
     TAU_MANY_OCCUPANTS,
     TAU_TWO_OCCUPANTS,
     FilterConfig,
     bayes_rule,
     jsd_rule,
+    ks_rule,
     moments_from_observations,
     moments_to_preferences,
 )
@@ -101,3 +104,132 @@ def test_bayes_rule_threshold(pool_12d):
     empty = (np.zeros(4, np.int32), np.full(4, 22.0), np.full(4, 50.0), np.zeros(4, bool))
     assert bool(bayes_rule(*empty, pool_12d, threshold=0.2).is_new)
     assert not bool(bayes_rule(*empty, pool_12d, threshold=0.5).is_new)
+
+
+# --- the neural baselines' KS rule -------------------------------------------------------------
+
+KS_STEPS = 40  # embeddings per episode, about the valid steps of a home episode
+KS_COMPONENTS = 16  # embedding components; the "steps" D and p are medians over them
+HUGE = 1e6  # a value no embedding takes: it would decide every KS test it entered
+
+
+def embedding_episodes(rng, centres, steps=KS_STEPS, components=KS_COMPONENTS):
+    """(len(centres), steps, components) float32 embeddings, episode i ~ N(centres[i], 1)."""
+    draws = [rng.normal(centre, 1.0, (steps, components)) for centre in centres]
+    return np.stack(draws).astype(np.float32)
+
+
+def all_kept(n_episodes, steps=KS_STEPS):
+    return np.ones((n_episodes, steps), bool)
+
+
+def asymptotic_ks(x, y):
+    """scipy's exact D and the Kolmogorov (kstwobign) p-value at sqrt(n m / (n + m)) D."""
+    statistic = stats.ks_2samp(x, y).statistic
+    effective = len(x) * len(y) / (len(x) + len(y))
+    return statistic, stats.kstwobign.sf(np.sqrt(effective) * statistic)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_ks_rule_steps_known_and_new(seed):
+    rng = np.random.default_rng(seed)
+    pool = embedding_episodes(rng, [3.0, 0.0])  # entry 1 is the episode's occupant
+    episode = embedding_episodes(rng, [0.0])[0]
+    mask = np.ones(KS_STEPS, bool)
+    known = ks_rule(episode, mask, pool, all_kept(2), KS_ALPHA_LSTM, samples="steps")
+    assert not bool(known.is_new) and int(known.closest) == 1
+    stranger = embedding_episodes(rng, [10.0])[0]
+    new = ks_rule(stranger, mask, pool, all_kept(2), KS_ALPHA_LSTM, samples="steps")
+    assert bool(new.is_new) and float(new.score) > -np.log10(KS_ALPHA_LSTM)
+    assert float(new.score) > float(known.score)
+
+
+@pytest.mark.parametrize("samples", ["steps", "components"])
+def test_ks_rule_empty_pool_is_new(rng, samples):
+    pool = embedding_episodes(rng, [0.0, 0.0])
+    episode = pool[0]  # identical to a slot, but no slot holds an occupant
+    decision = ks_rule(
+        episode, np.ones(KS_STEPS, bool), pool, all_kept(2), active=np.zeros(2, bool),
+        samples=samples,
+    )  # fmt: skip
+    assert bool(decision.is_new)
+    assert float(decision.score) == pytest.approx(30.0)  # no p-value at all: the 1e-30 floor
+
+
+def test_ks_rule_ignores_inactive_slots(rng):
+    pool = embedding_episodes(rng, [0.0, 3.0])  # slot 0 matches the episode, slot 1 does not
+    episode = embedding_episodes(rng, [0.0])[0]
+    mask = np.ones(KS_STEPS, bool)
+    both = ks_rule(episode, mask, pool, all_kept(2), active=np.array([True, True]))
+    assert not bool(both.is_new) and int(both.closest) == 0
+    without_match = ks_rule(episode, mask, pool, all_kept(2), active=np.array([False, True]))
+    assert bool(without_match.is_new) and int(without_match.closest) == 1
+
+
+def test_ks_rule_masked_steps_do_not_count(rng):
+    pool = embedding_episodes(rng, [3.0, 0.0])
+    episode = embedding_episodes(rng, [0.0])[0]
+    mask = rng.random(KS_STEPS) < 0.7
+    pool_mask = rng.random((2, KS_STEPS)) < 0.7
+    reference = ks_rule(episode, mask, pool, pool_mask)
+    assert not bool(reference.is_new) and int(reference.closest) == 1
+    # the masked steps' values become huge, of opposite signs in the episode and the pool
+    episode_huge = np.where(mask[:, None], episode, HUGE)
+    pool_huge = np.where(pool_mask[..., None], pool, -HUGE)
+    masked = ks_rule(episode_huge, mask, pool_huge, pool_mask)
+    assert bool(masked.is_new) == bool(reference.is_new)
+    assert int(masked.closest) == int(reference.closest)
+    assert float(masked.score) == float(reference.score)  # the same kept values: the same numbers
+    kept_only = ks_rule(episode[mask], np.ones(mask.sum(), bool), pool, pool_mask)
+    assert float(kept_only.score) == float(reference.score)
+    # without the masks the huge values enter both samples and every test rejects
+    unmasked = ks_rule(episode_huge, np.ones(KS_STEPS, bool), pool_huge, all_kept(2))
+    assert bool(unmasked.is_new)
+
+
+def test_ks_rule_components_is_the_ks_test_of_the_last_kept_embedding(rng):
+    components = 30  # one sample of 30 values per episode
+    pool = embedding_episodes(rng, [0.6, 0.2], components=components)
+    episode = embedding_episodes(rng, [0.0], components=components)[0]
+    mask = np.arange(KS_STEPS) < KS_STEPS - 5  # the last 5 steps do not count
+    pool_mask = np.stack([np.arange(KS_STEPS) < 20, np.ones(KS_STEPS, bool)])
+    episode[KS_STEPS - 1] = HUGE  # the last step: would reject every test if it were used
+    last_kept = [episode[KS_STEPS - 6], pool[0, 19], pool[1, KS_STEPS - 1]]
+    references = [asymptotic_ks(last_kept[0], stored) for stored in last_kept[1:]]
+    for entry, (statistic, p_value) in enumerate(references):
+        alone = np.arange(2) == entry
+        decision = ks_rule(episode, mask, pool, pool_mask, active=alone, samples="components")
+        # p is a strictly decreasing function of D, so p agreeing pins D to scipy's value;
+        # float32 series and log10: 1e-4 relative
+        assert 10 ** -float(decision.score) == pytest.approx(p_value, rel=1e-4)
+        assert bool(decision.is_new) == (p_value <= KS_ALPHA_LSTM)
+    both = ks_rule(episode, mask, pool, pool_mask, samples="components")
+    statistics = [statistic for statistic, _ in references]
+    assert statistics[0] != statistics[1]  # a closest entry to find
+    assert int(both.closest) == int(np.argmin(statistics))
+    best = max(p_value for _, p_value in references)
+    assert 10 ** -float(both.score) == pytest.approx(best, rel=1e-4)  # as above
+
+
+def test_ks_rule_score_is_the_largest_p_value_of_the_active_entries(rng):
+    pool = embedding_episodes(rng, [0.5, 0.3, 0.0])
+    episode = embedding_episodes(rng, [0.0])[0]
+    pool[2] = episode  # slot 2 would give p = 1, but it is inactive
+    active = np.array([True, True, False])
+    decision = ks_rule(episode, np.ones(KS_STEPS, bool), pool, all_kept(3), active=active)
+    medians = []  # per entry: (median D, median p) over the components, as scipy computes them
+    for stored in pool:
+        per_component = [asymptotic_ks(episode[:, c], stored[:, c]) for c in range(KS_COMPONENTS)]
+        medians.append(np.median(per_component, axis=0))
+    statistic, p_value = np.array(medians).T
+    assert p_value[2] == 1.0 and p_value[:2].max() < 0.99  # the inactive slot would win
+    expected = -np.log10(p_value[:2].max())
+    assert float(decision.score) == pytest.approx(expected, rel=1e-4)  # float32 series and log10
+    assert int(decision.closest) == int(np.argmin(statistic[:2]))
+    assert bool(decision.is_new) == (p_value[:2].max() <= KS_ALPHA_LSTM)
+
+
+def test_ks_rule_rejects_an_unknown_sample_kind(rng):
+    pool = embedding_episodes(rng, [0.0])
+    with pytest.raises(ValueError, match=r"samples='last'.*'steps'.*'components'"):
+        ks_rule(pool[0], np.ones(KS_STEPS, bool), pool, all_kept(1), samples="last")

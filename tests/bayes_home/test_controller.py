@@ -1,0 +1,412 @@
+"""Tests of the neural SHS (SPEC §7): acting step by step, configuration, the pool of stored
+episodes, the applied SHS's gate and ``run_neural_shs`` end to end.
+
+The rollouts use the briefly trained occupants a and b of ``tests/bayes_home/conftest.py`` in a
+home whose timer is cut to 40 steps, and a run of 6 training and 2 test episodes per occupant: the
+networks learn next to nothing, which the gate tests lean on (their Q-values differ by far less
+than 1), so these tests check the plumbing and the rules, not how well the SHS does.
+"""
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from bayes_home.baselines import LstmQNetwork, TransformerQNetwork
+from bayes_home.baselines.controller import (
+    EmbeddingPool,
+    NeuralShsConfig,
+    _episode_player,
+    _identify,
+    _pool_update,
+    build_network,
+    run_neural_shs,
+)
+from bayes_home.config import HomeConfig
+from bayes_home.home import OCCUPANT_ACTIONS, SHS_ACTIONS, SHS_NONE, undoes_shs_action
+from inference.novelty import NoveltyDecision
+
+HOME = HomeConfig(max_steps=40)  # short timer: fast episodes, still a few TH settings each
+TRAIN_EPISODES = 6
+TEST_EPISODES = 2  # per occupant
+N_OCCUPANTS = 2
+SEED = 0
+SEQUENCE = 12  # steps of the synthetic feature sequences of the network tests
+NETWORK_CLASSES = (LstmQNetwork, TransformerQNetwork)
+# Stepping with a cache and reading the whole sequence are the same float32 arithmetic in a
+# different order (one step's matrix products against the whole sequence's): a few ulps of
+# values of order 1, so 1e-5 absolute.
+STEP_ATOL = 1e-5
+
+
+def run_config(network: str, **overrides) -> NeuralShsConfig:
+    """The end-to-end runs' SHS: small pool and updates (fast); at test, random actions gated by
+    confidence 1 (act only if Q(a) − Q(none) ≥ 1)."""
+    settings = dict(
+        network=network,
+        capacity=3,  # 2 occupants + one spare slot
+        batch_episodes=2,
+        updates_per_episode=1,
+        confidence=1.0,
+        test_epsilon=1.0,
+    )
+    return NeuralShsConfig(**(settings | overrides))
+
+
+def applied_player(config: NeuralShsConfig):
+    """jit(vmap) of an applied episode over (key, occupant); the network, params and ε shared."""
+    play = _episode_player(config, HOME, applied=True)
+    return jax.jit(jax.vmap(play, in_axes=(0, None, None, 0, None)))
+
+
+def decoded_actions(settled) -> tuple[np.ndarray, np.ndarray]:
+    """(occupant action, SHS action) of each step, read back from the settled step features."""
+    settled = np.asarray(settled)
+    occupant = np.rint(settled[..., 3] * (len(OCCUPANT_ACTIONS) - 1)).astype(np.int32)
+    shs = np.rint(settled[..., 4] * (len(SHS_ACTIONS) - 1)).astype(np.int32)
+    return occupant, shs
+
+
+def greedy_margin(network, features) -> tuple[np.ndarray, np.ndarray]:
+    """The greedy action of each step and its Q-value margin over ``none``, (episodes, steps)."""
+    q_values = np.asarray(jax.vmap(network)(features).q_values)
+    greedy = q_values.argmax(-1)
+    best = np.take_along_axis(q_values, greedy[..., None], -1)[..., 0]
+    return greedy, best - q_values[..., SHS_NONE]
+
+
+@pytest.fixture(scope="module")
+def params(small_trained):
+    return small_trained.params()
+
+
+# ----------------------------------------------------------------------------------------------
+# Networks: acting step by step
+
+
+@pytest.fixture(scope="module")
+def networks():
+    """One default-sized network of each kind, seeded."""
+    return {cls: cls(jax.random.key(11)) for cls in NETWORK_CLASSES}
+
+
+@jax.jit
+def stepped_q_values(network, features):
+    """Q-values (S, 5) of ``network.step`` scanned over ``features`` from ``init_cache()``."""
+
+    def step(cache, inputs):
+        position, x = inputs
+        return network.step(cache, position, x)
+
+    positions = jnp.arange(features.shape[0])
+    _, q_values = jax.lax.scan(step, network.init_cache(), (positions, features))
+    return q_values
+
+
+apply = jax.jit(lambda network, features, mask=None: network(features, mask))
+
+
+@pytest.mark.parametrize("cls", NETWORK_CLASSES)
+def test_stepping_gives_the_q_values_of_the_whole_sequence(networks, cls, rng):
+    network = networks[cls]
+    features = jnp.asarray(rng.normal(size=(SEQUENCE, 5)), jnp.float32)
+    whole = np.asarray(apply(network, features).q_values)
+    np.testing.assert_allclose(stepped_q_values(network, features), whole, atol=STEP_ATOL)
+    assert np.abs(np.diff(whole, axis=0)).max() > 1e-3  # the steps differ: not a constant
+
+
+@pytest.mark.parametrize("cls", NETWORK_CLASSES)
+def test_embedding_is_the_last_step_embedding(networks, cls, rng):
+    network = networks[cls]
+    features = jnp.asarray(rng.normal(size=(SEQUENCE, 5)), jnp.float32)
+    out = apply(network, features)
+    np.testing.assert_array_equal(out.step_embeddings[-1], out.embedding)  # the same array
+    mask = jnp.arange(SEQUENCE) < SEQUENCE - 3
+    masked = apply(network, features, mask)
+    np.testing.assert_array_equal(masked.step_embeddings[SEQUENCE - 4], masked.embedding)
+
+
+def test_lstm_step_embeddings_repeat_over_masked_steps(networks, rng):
+    network = networks[LstmQNetwork]
+    features = jnp.asarray(rng.normal(size=(SEQUENCE, 5)), jnp.float32)
+    mask = np.array([False, True, True, False, False, True, False, True, True, True, False, False])
+    steps = np.asarray(apply(network, features, jnp.asarray(mask)).step_embeddings)
+    assert not steps[0].any()  # nothing kept yet: the initial state, zeros
+    for t in range(1, SEQUENCE):
+        if mask[t]:
+            assert np.abs(steps[t] - steps[t - 1]).max() > 1e-3, t  # a kept step moves the state
+        else:
+            np.testing.assert_array_equal(steps[t], steps[t - 1], err_msg=str(t))
+
+
+# ----------------------------------------------------------------------------------------------
+# Configuration
+
+
+@pytest.mark.parametrize(
+    "name, value",
+    [
+        ("network", "gru"),
+        ("alpha", 0.0),
+        ("alpha", 1.5),
+        ("capacity", 0),
+        ("capacity", 2.0),
+        ("batch_episodes", 0),
+        ("updates_per_episode", 0),
+        ("embedding_samples", "x"),
+        ("confidence", 1.5),
+        ("test_epsilon", -0.1),
+    ],
+)
+def test_config_errors_name_the_field_and_value(name, value):
+    with pytest.raises(ValueError) as error:
+        NeuralShsConfig(**{name: value})
+    assert f"neural.{name} = {value!r} is not allowed" in str(error.value)
+
+
+def test_significance_is_the_papers_unless_set():
+    assert NeuralShsConfig(network="lstm").significance == 0.18  # paper, SPEC §7
+    assert NeuralShsConfig(network="transformer").significance == 0.11
+    for network in ("lstm", "transformer"):
+        assert NeuralShsConfig(network=network, alpha=0.05).significance == 0.05
+
+
+@pytest.mark.parametrize("train_episodes, test_episodes", [(0, 2), (6, 0)])
+def test_run_rejects_empty_phases(params, train_episodes, test_episodes):
+    with pytest.raises(ValueError, match=f"train_episodes = {train_episodes}"):
+        run_neural_shs(
+            jax.random.key(SEED), params, HOME, run_config("lstm"), train_episodes, test_episodes
+        )
+
+
+def test_undoes_shs_action_table():
+    shs = jnp.arange(len(SHS_ACTIONS))[:, None]
+    occupant = jnp.arange(len(OCCUPANT_ACTIONS))[None, :]
+    expected = np.zeros((len(SHS_ACTIONS), len(OCCUPANT_ACTIONS)), bool)
+    for shs_move, occupant_move in [
+        ("incT", "decT"), ("decT", "incT"), ("incH", "decH"), ("decH", "incH")
+    ]:  # fmt: skip
+        expected[SHS_ACTIONS.index(shs_move), OCCUPANT_ACTIONS.index(occupant_move)] = True
+    # same moves (incT, incT), other primitives and "none" are never an undo
+    np.testing.assert_array_equal(undoes_shs_action(shs, occupant), expected)
+
+
+# ----------------------------------------------------------------------------------------------
+# The pool update
+
+
+POOL_STEPS = 4
+
+
+def stored_pool(active) -> EmbeddingPool:
+    """A pool of 3 slots whose stored episodes are distinct numbers, ``active`` as given."""
+    features = np.arange(3 * POOL_STEPS * 5, dtype=np.float32).reshape(3, POOL_STEPS, 5)
+    valid = np.array([[1, 1, 0, 0], [1, 0, 1, 0], [0, 1, 1, 1]], bool)
+    return EmbeddingPool(jnp.asarray(features), jnp.asarray(valid), jnp.asarray(active, bool))
+
+
+@pytest.mark.parametrize(
+    "active, is_new, closest, entry",
+    [
+        ([True, True, False], True, 1, 2),  # new, a free slot: the first free one
+        ([False, True, False], True, 1, 0),  # ... the first, not the last, free slot
+        ([True, True, True], True, 1, 1),  # new, full pool: over the closest
+        ([True, True, False], False, 0, 0),  # known: its entry's latest episode
+    ],
+)
+def test_pool_update(active, is_new, closest, entry):
+    pool = stored_pool(active)
+    settled = jnp.full((POOL_STEPS, 5), -1.0)
+    valid = jnp.array([True, False, False, True])
+    decision = NoveltyDecision(jnp.bool_(is_new), jnp.float32(2.0), jnp.int32(closest))
+    updated, updated_entry = _pool_update(pool, decision, settled, valid)
+    assert int(updated_entry) == entry
+    others = np.arange(3) != entry
+    np.testing.assert_array_equal(updated.features[entry], settled)
+    np.testing.assert_array_equal(updated.valid[entry], valid)
+    np.testing.assert_array_equal(updated.features[others], pool.features[others])
+    np.testing.assert_array_equal(updated.valid[others], pool.valid[others])
+    np.testing.assert_array_equal(updated.active, np.asarray(active) | (np.arange(3) == entry))
+
+
+# ----------------------------------------------------------------------------------------------
+# run_neural_shs end to end
+
+
+run_jit = jax.jit(run_neural_shs, static_argnums=(2, 3, 4, 5))
+
+
+@pytest.fixture(scope="module", params=["lstm", "transformer"])
+def run(request, params):
+    """(config, result, numpy log) of one seeded tiny run of each network."""
+    config = run_config(request.param)
+    result = run_jit(jax.random.key(SEED), params, HOME, config, TRAIN_EPISODES, TEST_EPISODES)
+    return config, result, jax.tree.map(np.asarray, result.log)
+
+
+@pytest.fixture(scope="module")
+def replayed(run, params):
+    """The test phase played again outside ``run_neural_shs`` (its key layout and occupant order)
+    with the final network and pool: (occupants, episodes, totals, decisions)."""
+    config, result, _ = run
+    _, _, key_test, _, key_order = jax.random.split(jax.random.key(SEED), 5)
+    order = jax.random.permutation(
+        key_order, jnp.repeat(jnp.arange(N_OCCUPANTS), TEST_EPISODES)
+    )
+    network = result.train_state.online
+    play = applied_player(config)
+    episodes, settled, valid, totals = play(
+        jax.random.split(key_test, order.shape[0]), network, params, order, config.test_epsilon
+    )
+    identify = jax.jit(jax.vmap(partial(_identify, config), in_axes=(None, None, 0, 0)))
+    decisions = identify(network, result.pool, settled, valid)
+    return np.asarray(order), episodes, jax.tree.map(np.asarray, totals), decisions
+
+
+def test_log_shapes_and_phases(run):
+    _, _, log = run
+    n_episodes = TRAIN_EPISODES + N_OCCUPANTS * TEST_EPISODES
+    for name, value in log._asdict().items():
+        assert value.shape == (n_episodes,), name
+    np.testing.assert_array_equal(log.phase, [0] * TRAIN_EPISODES + [1] * (n_episodes - TRAIN_EPISODES))
+    testing = log.phase == 1
+    np.testing.assert_array_equal(np.bincount(log.occupant[testing]), [TEST_EPISODES] * 2)
+    assert set(log.occupant[~testing]) <= {0, 1}
+
+
+def test_losses_train_only(run):
+    _, _, log = run
+    training = log.phase == 0
+    assert np.isfinite(log.loss[training]).all() and (log.loss[training] >= 0).all()
+    assert np.isnan(log.loss[~training]).all()  # the test phase does not learn
+
+
+def test_episode_totals_are_counts(run):
+    _, _, log = run
+    assert (log.th_steps >= 0).all() and (log.th_steps <= HOME.max_steps).all()
+    assert (log.shs_moves >= 0).all() and (log.shs_moves <= HOME.max_steps).all()
+    assert (log.shs_reward <= 0).all()  # SHS rewards are ≤ 0 (SPEC §4)
+    assert log.shs_moves[0] > 0  # ε = 1 in the first training episode: moves scored (shadow)
+
+
+def test_training_fills_the_pool_by_the_rule(run):
+    config, result, log = run
+    assert log.declared_new[0] and log.updated_entry[0] == 0  # an empty pool: new, slot 0
+    assert log.novelty_score[0] == pytest.approx(30.0)  # no p-value: the 1e-30 floor
+    in_use = []  # entries filled so far, in order
+    for k in range(TRAIN_EPISODES):
+        expected_identified = -1 if log.declared_new[k] else log.closest[k]
+        assert log.identified[k] == expected_identified, k
+        if log.declared_new[k] and len(in_use) < config.capacity:
+            expected_entry = len(in_use)  # slots fill in order: the first free one is next
+        else:
+            assert log.closest[k] in in_use, k  # matched or overwritten: a known entry
+            expected_entry = log.closest[k]
+        assert log.updated_entry[k] == expected_entry, k
+        in_use = in_use if expected_entry in in_use else [*in_use, expected_entry]
+    active = np.asarray(result.pool.active)
+    np.testing.assert_array_equal(np.flatnonzero(active), sorted(in_use))
+
+
+def test_test_phase_identifies_among_the_trained_entries(run):
+    _, result, log = run
+    testing = log.phase == 1
+    known = set(np.flatnonzero(np.asarray(result.pool.active)))
+    assert set(log.identified[testing]) <= known | {-1}
+    assert set(log.closest[testing]) <= known
+    np.testing.assert_array_equal(log.updated_entry[testing], log.identified[testing])
+
+
+def test_test_phase_uses_the_final_network_and_an_unchanged_pool(run, replayed):
+    _, _, log = run
+    order, _, totals, decisions = replayed
+    testing = log.phase == 1
+    np.testing.assert_array_equal(log.occupant[testing], order)
+    occupant_reward, th_steps, shs_reward, shs_moves = totals
+    np.testing.assert_array_equal(log.th_steps[testing], th_steps)
+    np.testing.assert_array_equal(log.occupant_reward[testing], occupant_reward)
+    np.testing.assert_array_equal(log.shs_moves[testing], shs_moves)
+    # every test episode against the pool as training left it: had an earlier test episode been
+    # stored, the later decisions would differ
+    np.testing.assert_array_equal(log.declared_new[testing], np.asarray(decisions.is_new))
+    np.testing.assert_array_equal(log.closest[testing], np.asarray(decisions.closest))
+    # the same float32 KS arithmetic in a differently batched program: a few ulps of −log10 p
+    np.testing.assert_allclose(log.novelty_score[testing], decisions.score, atol=1e-5)
+
+
+def test_confidence_one_never_acts_on_small_q_margins(run, replayed):
+    config, result, log = run
+    assert config.confidence == 1.0 and config.test_epsilon == 1.0  # random actions, gated
+    _, episodes, _, _ = replayed
+    q_values = np.asarray(jax.vmap(result.train_state.online)(episodes.features).q_values)
+    margins = q_values - q_values[..., SHS_NONE : SHS_NONE + 1]
+    assert margins[np.asarray(episodes.mask)].max() < 1.0  # precondition: a barely trained net
+    np.testing.assert_array_equal(log.shs_moves[log.phase == 1], 0)
+
+
+def test_vmap_over_keys_equals_separate_calls(params):
+    config = run_config("lstm")
+
+    def seeded(key):
+        return run_neural_shs(key, params, HOME, config, TRAIN_EPISODES, TEST_EPISODES)
+
+    keys = jax.random.split(jax.random.key(SEED + 1), 2)
+    together = jax.tree.map(np.asarray, jax.jit(jax.vmap(seeded))(keys).log)
+    for i in range(2):
+        alone = run_jit(keys[i], params, HOME, config, TRAIN_EPISODES, TEST_EPISODES).log
+        for name, value in alone._asdict().items():
+            batched, value = getattr(together, name)[i], np.asarray(value)
+            assert batched.shape == value.shape, name
+            if np.issubdtype(value.dtype, np.floating):
+                # batched kernels may reorder float32 sums: a few ulps of values of order 1-40
+                np.testing.assert_allclose(batched, value, atol=1e-4, err_msg=name)
+            else:
+                np.testing.assert_array_equal(batched, value, err_msg=name)
+    assert not np.allclose(together.loss[0][:TRAIN_EPISODES], together.loss[1][:TRAIN_EPISODES])
+
+
+# ----------------------------------------------------------------------------------------------
+# The applied SHS: the confidence gate and yielding to the occupant
+
+
+GATE_CONFIDENCE = 0.55  # threshold 2·0.55 − 1 = 0.1 splits a fresh Transformer's margins (0-0.5)
+GATE_KEYS = 4  # episodes per gate check
+
+
+def test_applied_shs_acts_only_when_the_q_margin_clears_the_threshold(params):
+    config = NeuralShsConfig(
+        network="transformer", confidence=GATE_CONFIDENCE, yield_on_override=False
+    )
+    network = build_network(config, jax.random.key(5))
+    occupants = jnp.arange(GATE_KEYS) % N_OCCUPANTS
+    keys = jax.random.split(jax.random.key(SEED + 2), GATE_KEYS)
+    episodes, _, _, totals = applied_player(config)(keys, network, params, occupants, 0.0)
+    active, actions = np.asarray(episodes.mask), np.asarray(episodes.actions)
+    greedy, margin = greedy_margin(network, episodes.features)
+    threshold = 2 * GATE_CONFIDENCE - 1
+    # no margin so close to the threshold that float32 stepping could fall on the other side
+    assert (np.abs(margin - threshold)[active] > 10 * STEP_ATOL).all()
+    expected = np.where(margin >= threshold, greedy, SHS_NONE)  # greedy (ε = 0), gated
+    np.testing.assert_array_equal(actions[active], expected[active])
+    proposed = active & (greedy != SHS_NONE)
+    assert (margin[proposed] >= threshold).any() and (margin[proposed] < threshold).any()
+    np.testing.assert_array_equal(totals[3], ((actions != SHS_NONE) & active).sum(1))
+
+
+def test_applied_shs_yields_once_the_occupant_undoes_a_move(params):
+    config = NeuralShsConfig(network="lstm", confidence=0.0)  # gate open: margins ≥ −1 pass
+    network = build_network(config, jax.random.key(6))
+    occupants = jnp.arange(GATE_KEYS) % N_OCCUPANTS
+    keys = jax.random.split(jax.random.key(SEED + 3), GATE_KEYS)
+    episodes, settled, _, totals = applied_player(config)(keys, network, params, occupants, 1.0)
+    active, actions = np.asarray(episodes.mask), np.asarray(episodes.actions)
+    occupant_action, shs_action = decoded_actions(settled)
+    np.testing.assert_array_equal(shs_action[active], actions[active])  # the decoding is right
+    assert np.asarray(totals[3]).sum() > 0  # random actions (ε = 1) through an open gate
+    undone = np.asarray(undoes_shs_action(actions, occupant_action)) & active
+    assert undone.any()  # the occupant did undo a move somewhere
+    for episode in np.flatnonzero(undone.any(1)):
+        after = np.arange(HOME.max_steps) > np.argmax(undone[episode])
+        assert (actions[episode][after & active[episode]] == SHS_NONE).all(), episode
