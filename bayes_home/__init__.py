@@ -8,7 +8,8 @@ Subpackages and modules:
 - ``bayes_home.schedules``: reward and leave-cost schedules of the three activities.
 - ``bayes_home.simulation``: frozen occupants alone in the home, their summary and step log.
 - ``bayes_home.poshs``: the POSHS controller (belief-weighted Q-tables, occupant pool).
-- ``bayes_home.baselines``: LSTM and Transformer Q-networks and their DQN training step.
+- ``bayes_home.baselines``: LSTM and Transformer Q-networks, their DQN training, and the neural
+  SHS controllers of Experiments B and C (acting, replayed learning, KS identification).
 - ``bayes_home.steplog``: the per-step log written by simulations and read by inference tools.
 - ``bayes_home.provenance``: config, seeds, versions and git revision written beside outputs.
 - ``bayes_home.cli``: the ``bayes-home`` command.

@@ -183,11 +183,12 @@ def _table1_cells(summaries: Mapping[str, Mapping]) -> dict[str, dict[str, dict[
     return cells
 
 
-def _shs_cells(summaries: Mapping[str, Mapping], block: str) -> dict[str, dict[str, Cell]]:
-    """``{N: {shs: Cell}}`` of ``block``; the paper's values only for the rewards (Table 2)."""
+def _shs_cells(
+    summaries: Mapping[str, Mapping], block: str, paper_table: str | None = None
+) -> dict[str, dict[str, Cell]]:
+    """``{N: {shs: Cell}}`` of ``block``, with the paper's values from ``paper.<paper_table>``."""
     ours = _shs_block(summaries, block)
-    paper = _first_found(summaries, ("paper", "table2")) if block == "rewards" else None
-    paper = paper or {}
+    paper = (paper_table and _first_found(summaries, ("paper", paper_table))) or {}
     return {
         n: {shs: Cell(ours.get(n, {}).get(shs), paper.get(n, {}).get(shs)) for shs in SHS_ORDER}
         for n in OCCUPANT_COUNTS
@@ -491,7 +492,7 @@ def grouped_bars_figure(
     ``bars[label]`` (len(groups), 3) holds each group's mean, low and high bound; NaN means
     leaves the bar out, NaN bounds its error bar (one seed).
     """
-    figure = Figure(figsize=(6.4, 4.0))
+    figure = Figure(figsize=(6.4, 4.4), layout="constrained")
     axes = figure.add_subplot()
     positions = np.arange(len(groups), dtype=float)
     width = 0.8 / max(len(bars), 1)
@@ -510,8 +511,7 @@ def grouped_bars_figure(
     axes.set_ylabel(ylabel)
     axes.set_title(title)
     axes.grid(alpha=0.3, axis="y")
-    axes.legend()
-    figure.tight_layout()
+    figure.legend(loc="outside lower center", ncols=max(len(bars), 1))
     return figure
 
 
@@ -538,7 +538,7 @@ def _th_steps_figure(cells: Mapping[str, Mapping[str, Cell]]) -> Figure | None:
         bars,
         xlabel="occupants",
         ylabel="TH-setting steps per test episode",
-        title="Fig. 4: mean over seeds, bars: 95% interval",
+        title="Fig. 4: mean over seeds, error bars: 95% interval",
     )
 
 
@@ -548,7 +548,7 @@ def _th_steps_figure(cells: Mapping[str, Mapping[str, Cell]]) -> Figure | None:
 def render_report(folder: Path, summaries: Mapping[str, Mapping], drew_th_steps: bool) -> str:
     """The markdown text of the report (figures are linked relative to ``folder``)."""
     table1 = _table1_cells(summaries)
-    rewards = _shs_cells(summaries, "rewards")
+    rewards = _shs_cells(summaries, "rewards", paper_table="table2")
     th_steps = _shs_cells(summaries, "th_steps")
     exp_a = summaries.get("exp_a", {})
     sections = [

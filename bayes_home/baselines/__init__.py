@@ -4,8 +4,19 @@
   parameter counts beside the paper's.
 - ``bayes_home.baselines.dqn``: TD loss, Adam train step with a periodically synced target
   network, ε-greedy action choice.
+- ``bayes_home.baselines.controller``: the networks as smart home systems: acting in the home,
+  learning from replayed episodes, identifying the occupant by KS tests of embeddings
+  (``run_neural_shs``, Experiments B and C).
 """
 
+from bayes_home.baselines.controller import (
+    NETWORKS,
+    NeuralEpisodeLog,
+    NeuralResult,
+    NeuralShsConfig,
+    build_network,
+    run_neural_shs,
+)
 from bayes_home.baselines.dqn import (
     Batch,
     QLearningConfig,
@@ -30,20 +41,26 @@ from bayes_home.baselines.networks import (
 
 __all__ = [
     "FEATURES",
+    "NETWORKS",
     "MAX_SEQUENCE_LENGTH",
     "PAPER_LSTM_PARAMETERS",
     "PAPER_TRANSFORMER_PARAMETERS",
     "Batch",
     "LstmQNetwork",
+    "NeuralEpisodeLog",
+    "NeuralResult",
+    "NeuralShsConfig",
     "QLearningConfig",
     "QOutput",
     "TrainState",
     "TransformerQNetwork",
+    "build_network",
     "encode_step",
     "epsilon_greedy",
     "exploration_rate",
     "init_train_state",
     "parameter_count",
+    "run_neural_shs",
     "td_loss",
     "train_step",
 ]

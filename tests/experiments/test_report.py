@@ -330,7 +330,7 @@ def test_grouped_bars_draw_one_bar_per_label_and_group_with_its_interval():
     heights = [patch.get_height() for patch in axes.patches]
     np.testing.assert_array_equal(heights, [6.0, 7.0, 8.0, np.nan])  # exact: copied values
     assert [t.get_text() for t in axes.get_xticklabels()] == ["N = 2", "N = 3"]
-    assert [t.get_text() for t in axes.get_legend().get_texts()] == ["POSHS", "LSTM"]
+    assert [t.get_text() for t in figure.legends[0].get_texts()] == ["POSHS", "LSTM"]
 
 
 def test_grouped_bars_reject_a_wrong_shape():

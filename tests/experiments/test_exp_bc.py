@@ -1,0 +1,147 @@
+"""Experiments B and C's runner: configs, a tiny end-to-end run, its outputs, and resuming."""
+
+import csv
+import dataclasses
+import json
+
+import pytest
+
+from bayes_home.baselines.controller import NeuralShsConfig
+from bayes_home.cli import main
+from experiments.exp_bc import (
+    DEFAULT_CONFIGS,
+    PAPER_TABLE1,
+    PAPER_TABLE2,
+    NeuralExperimentConfig,
+    default_config,
+    load_neural_experiment_config,
+    run_neural_experiment,
+)
+
+TINY_TRAIN_EPISODES = 8  # network training episodes: enough to exercise learning and the pool
+TINY_TEST_EPISODES = 10  # per occupant; with 20 POSHS episodes the POSHS compile is Exp A's tiny
+
+
+@pytest.fixture(scope="module")
+def tiny_bc_config() -> NeuralExperimentConfig:
+    return NeuralExperimentConfig(
+        seeds=1,
+        train_episodes=TINY_TRAIN_EPISODES,
+        test_episodes=TINY_TEST_EPISODES,
+        poshs_train_episodes=20,
+        occupants=(2,),
+        neural=NeuralShsConfig(network="lstm"),
+    )
+
+
+@pytest.fixture(scope="module")
+def tiny_bc_run(tiny_bc_config, tmp_path_factory):
+    """(output root, summary, printed lines) of one tiny Experiment B."""
+    out = tmp_path_factory.mktemp("exp_b")
+    printed = []
+    summary = run_neural_experiment(tiny_bc_config, out, progress=False, echo=printed.append)
+    return out, summary, printed
+
+
+def test_the_packaged_tomls_are_the_papers_protocol():
+    for network, letter_folder in (("lstm", "exp_b"), ("transformer", "exp_c")):
+        config = default_config(network)
+        assert config.network == network and config.folder == letter_folder
+        assert (config.train_episodes, config.test_episodes) == (175, 50)  # SPEC §7
+        assert config.occupants == (2, 3, 4, 5)
+        assert config.neural.q_learning.learning_rate == 0.0013  # SPEC §7
+        assert config.neural.q_learning.target_sync_period == 7  # SPEC §7
+        assert config.neural.significance == {"lstm": 0.18, "transformer": 0.11}[network]
+        assert config.occupant_training.episodes == 350
+    assert load_neural_experiment_config(DEFAULT_CONFIGS["lstm"]) == default_config("lstm")
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"seeds": 0}, r"experiment\.seeds = 0 .* whole number ≥ 1"),
+        ({"occupants": (2, 2)}, r"experiment\.occupants = \(2, 2\).* distinct"),
+        ({"occupants": (9,)}, r"experiment\.occupants = \(9,\).* in 1\.\.5"),
+        ({"tau": 0.0}, r"experiment\.tau = 0\.0"),
+        ({"workers": 0}, r"experiment\.workers = 0"),
+    ],
+)
+def test_invalid_settings_name_the_field(change, message):
+    with pytest.raises(ValueError, match=message):
+        dataclasses.replace(NeuralExperimentConfig(), **change)
+
+
+def test_restrict_and_unknown_keys(tmp_path):
+    config = NeuralExperimentConfig().restrict([2, 4], seeds=2)
+    assert config.occupants == (2, 4) and config.seeds == 2
+    assert [unit.name(config) for unit in config.units()][:3] == [
+        "without_shs_n2",
+        "poshs_n2",
+        "lstm_n2",
+    ]
+    with pytest.raises(ValueError, match=r"experiment\.occupants = \[7\].*some of"):
+        NeuralExperimentConfig().restrict([7])
+    path = tmp_path / "bad.toml"
+    path.write_text("seeds = 2\n[neural]\nnetwrk = 'lstm'\n")
+    with pytest.raises(ValueError, match=r"neural: unknown key\(s\) \['netwrk'\]"):
+        load_neural_experiment_config(path)
+
+
+def test_summary_has_the_issue_layout(tiny_bc_run):
+    _, summary, _ = tiny_bc_run
+    cell = summary["lstm"]["2"]["mean_accuracy"]
+    assert set(cell) == {"mean", "ci95"} and 0.0 <= cell["mean"] <= 1.0
+    assert set(summary["rewards"]["2"]) == {"without_shs", "poshs", "lstm"}
+    assert set(summary["th_steps"]["2"]) == {"without_shs", "poshs", "lstm"}
+    assert summary["poshs"]["2"]["mean_accuracy"]["mean"] >= 0.0
+    assert len(summary["loss"]["2"]["mean"]) == TINY_TRAIN_EPISODES
+    assert summary["parameters"]["lstm"] == 146_672  # tests/bayes_home/test_baselines.py
+    assert summary["paper"]["table1"]["lstm"]["2"]["mean_accuracy"] == PAPER_TABLE1["lstm"][2][0]
+    assert summary["paper"]["table2"]["3"] == PAPER_TABLE2[3]
+
+
+def test_the_occupant_reward_without_shs_is_a_trained_occupants(tiny_bc_run):
+    _, summary, _ = tiny_bc_run
+    # Calibration (SPEC §3): trained occupants earn a little below the 294 maximum alone.
+    assert 250 < summary["rewards"]["2"]["without_shs"]["mean"] <= 294
+    assert summary["th_steps"]["2"]["without_shs"]["mean"] > 0
+
+
+def test_outputs_are_written(tiny_bc_run):
+    out, summary, printed = tiny_bc_run
+    folder = out / "exp_b"
+    for name in ("summary.json", "table1_lstm.csv", "table2_rewards.csv", "fig4_th_steps.png",
+                 "fig5_loss.png", "run.json"):  # fmt: skip
+        assert (folder / name).stat().st_size > 0, name
+    assert json.loads((folder / "summary.json").read_text()) == summary
+    with open(folder / "table2_rewards.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert {row["shs"] for row in rows} == {"without_shs", "poshs", "lstm"}
+    paper = {row["shs"]: float(row["paper_reward"]) for row in rows}
+    assert paper == {k: v for k, v in PAPER_TABLE2[2].items() if k in paper}
+    assert (out / "occupants").is_dir()  # trained occupants kept for the other experiments
+    assert any("wrote" in line for line in printed)
+
+
+def test_resuming_reuses_every_unit(tiny_bc_config, tiny_bc_run):
+    out, summary, _ = tiny_bc_run
+    printed = []
+    resumed = run_neural_experiment(
+        tiny_bc_config, out, resume=True, progress=False, echo=printed.append
+    )
+    assert resumed == summary
+    assert any("reusing finished unit(s) lstm_n2, poshs_n2, without_shs_n2" in p for p in printed)
+
+
+def test_the_cli_refuses_a_config_of_the_other_network(capsys):
+    code = main(["reproduce", "exp-c", "--config", str(DEFAULT_CONFIGS["lstm"]), "--seeds", "1"])
+    assert code == 2
+    assert "neural.network = 'lstm'" in capsys.readouterr().err
+
+
+def test_the_cli_help_lists_the_outputs(capsys):
+    with pytest.raises(SystemExit):
+        main(["reproduce", "exp-b", "--help"])
+    text = capsys.readouterr().out
+    for name in ("summary.json", "table1_lstm.csv", "fig4_th_steps.png", "fig5_loss.png"):
+        assert name in text
