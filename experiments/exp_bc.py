@@ -64,7 +64,7 @@ from experiments.common import (
     scores_per_seed,
     trained_occupants,
 )
-from experiments.metrics import NEW, map_entries_to_occupants, mapped_labels
+from experiments.metrics import NEW, interval_over_seeds, map_entries_to_occupants, mapped_labels
 from inference.files import atomic_write
 from inference.filter import FilterConfig
 from inference.novelty import TAU_TWO_OCCUPANTS
@@ -440,10 +440,11 @@ def summarise(config: NeuralExperimentConfig, results: dict[str, Any]) -> dict[s
     }
     summary["paper"] = {
         "table1": {
-            network: {
+            name: {
                 str(n): {"mean_accuracy": accuracy, "mean_f1": f1}
-                for n, (accuracy, f1) in PAPER_TABLE1[network].items()
+                for n, (accuracy, f1) in columns.items()
             }
+            for name, columns in PAPER_TABLE1.items()
         },
         "table2": {str(n): row for n, row in PAPER_TABLE2.items()},
         "parameters": PAPER_PARAMETERS,
@@ -528,15 +529,26 @@ def format_tables(config: NeuralExperimentConfig, summary: dict[str, Any]) -> st
 def _write_figures(config, summary, results, folder: Path) -> list[Path]:
     written = []
     label = {"without_shs": "without SHS", "poshs": "POSHS", config.network: config.network}
-    groups = {
-        f"N = {n}": {label[shs]: v for shs, v in _per_seed(results, config, n, "th_steps").items()}
-        for n in config.occupants
-        if _per_seed(results, config, n, "th_steps")
-    }
-    if groups:
+    per_n = {n: _per_seed(results, config, n, "th_steps") for n in config.occupants}
+    per_n = {n: values for n, values in per_n.items() if values}
+    if per_n:
+        bars = {}
+        for shs, name in label.items():
+            rows = []
+            for values in per_n.values():
+                if shs in values:
+                    interval = interval_over_seeds(values[shs])
+                    rows.append([interval.mean, interval.low, interval.high])
+                else:
+                    rows.append([math.nan] * 3)
+            bars[name] = np.array(rows)
         path = folder / "fig4_th_steps.png"
-        figure = figures.grouped_bar_figure(
-            groups, "TH-setting steps per test episode", "bars: mean; whiskers: 95% over seeds"
+        figure = figures.grouped_bars_figure(
+            [f"N = {n}" for n in per_n],
+            bars,
+            xlabel="occupants in the home",
+            ylabel="TH-setting steps per test episode",
+            title="bars: mean; whiskers: 95% over seeds",
         )
         figures.save_figure(figure, path)
         written.append(path)

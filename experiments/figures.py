@@ -9,7 +9,7 @@ without pyplot's global state, and ``save_figure`` writes it atomically as PNG. 
 from __future__ import annotations
 
 import io
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +21,7 @@ from inference.files import atomic_write
 __all__ = [
     "SMOOTHING_EPISODES",
     "belief_figure",
-    "grouped_bar_figure",
+    "grouped_bars_figure",
     "loss_figure",
     "roc_figure",
     "save_figure",
@@ -125,32 +125,39 @@ def roc_figure(curves: Mapping[str, RocCurve], title: str = "") -> Figure:
     return figure
 
 
-def grouped_bar_figure(
-    groups: Mapping[str, Mapping[str, np.ndarray]], ylabel: str, title: str = ""
+def grouped_bars_figure(
+    groups: Sequence[str],
+    bars: Mapping[str, np.ndarray],
+    *,
+    xlabel: str,
+    ylabel: str,
+    title: str = "",
 ) -> Figure:
-    """Fig. 4 style: one group of bars per key of ``groups`` (e.g. "N = 2"), one bar per label
-    (e.g. "without SHS", "POSHS"), height = mean over seeds of ``groups[group][label]`` (n_seeds,)
-    with its 95% interval as an error bar."""
-    labels = list(dict.fromkeys(label for bars in groups.values() for label in bars))
-    figure = Figure(figsize=(1.6 + 1.5 * max(len(groups), 1), 4.0))
+    """Grouped bars with error bars: one group per entry of ``groups``, one bar per label.
+
+    ``bars[label]`` (len(groups), 3) holds each group's mean, low and high bound; NaN means
+    leaves the bar out, NaN bounds its error bar (one seed).
+    """
+    figure = Figure(figsize=(6.4, 4.4), layout="constrained")
     axes = figure.add_subplot()
-    width = 0.8 / max(len(labels), 1)
-    for j, label in enumerate(labels):
-        x, heights, errors = [], [], []
-        for i, bars in enumerate(groups.values()):
-            if label not in bars:
-                continue
-            interval = interval_over_seeds(np.asarray(bars[label], dtype=float))
-            x.append(i + (j - (len(labels) - 1) / 2) * width)
-            heights.append(interval.mean)
-            errors.append(0.0 if interval.seeds == 1 else interval.high - interval.mean)
-        axes.bar(x, heights, width, yerr=errors, capsize=3, label=label)
-    axes.set_xticks(range(len(groups)), list(groups))
+    positions = np.arange(len(groups), dtype=float)
+    width = 0.8 / max(len(bars), 1)
+    for index, (label, values) in enumerate(bars.items()):
+        values = np.asarray(values, dtype=float)
+        if values.shape != (len(groups), 3):
+            raise ValueError(
+                f"bars[{label!r}] of shape {values.shape}: expected ({len(groups)}, 3)"
+            )
+        mean, low, high = values.T
+        errors = np.stack([mean - low, high - mean])
+        offset = (index - (len(bars) - 1) / 2) * width
+        axes.bar(positions + offset, mean, width, yerr=errors, capsize=3, label=label)
+    axes.set_xticks(positions, list(groups))
+    axes.set_xlabel(xlabel)
     axes.set_ylabel(ylabel)
     axes.set_title(title)
     axes.grid(alpha=0.3, axis="y")
-    axes.legend(loc="upper left", fontsize="small")
-    figure.tight_layout()
+    figure.legend(loc="outside lower center", ncols=max(len(bars), 1))
     return figure
 
 

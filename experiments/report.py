@@ -20,7 +20,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from matplotlib.figure import Figure
 
-from experiments.figures import save_figure
+from experiments.figures import grouped_bars_figure, save_figure
 from inference.files import atomic_write
 
 __all__ = [
@@ -28,7 +28,6 @@ __all__ = [
     "TH_STEPS_FIGURE",
     "Quantity",
     "format_interval",
-    "grouped_bars_figure",
     "load_summaries",
     "notable_differences",
     "render_report",
@@ -477,42 +476,6 @@ def _differences_section(lines: Sequence[str]) -> list[str]:
 
 
 # -- figure ----------------------------------------------------------------------------------
-
-
-def grouped_bars_figure(
-    groups: Sequence[str],
-    bars: Mapping[str, np.ndarray],
-    *,
-    xlabel: str,
-    ylabel: str,
-    title: str = "",
-) -> Figure:
-    """Grouped bars with error bars: one group per entry of ``groups``, one bar per label.
-
-    ``bars[label]`` (len(groups), 3) holds each group's mean, low and high bound; NaN means
-    leaves the bar out, NaN bounds its error bar (one seed).
-    """
-    figure = Figure(figsize=(6.4, 4.4), layout="constrained")
-    axes = figure.add_subplot()
-    positions = np.arange(len(groups), dtype=float)
-    width = 0.8 / max(len(bars), 1)
-    for index, (label, values) in enumerate(bars.items()):
-        values = np.asarray(values, dtype=float)
-        if values.shape != (len(groups), 3):
-            raise ValueError(
-                f"bars[{label!r}] of shape {values.shape}: expected ({len(groups)}, 3)"
-            )
-        mean, low, high = values.T
-        errors = np.stack([mean - low, high - mean])
-        offset = (index - (len(bars) - 1) / 2) * width
-        axes.bar(positions + offset, mean, width, yerr=errors, capsize=3, label=label)
-    axes.set_xticks(positions, list(groups))
-    axes.set_xlabel(xlabel)
-    axes.set_ylabel(ylabel)
-    axes.set_title(title)
-    axes.grid(alpha=0.3, axis="y")
-    figure.legend(loc="outside lower center", ncols=max(len(bars), 1))
-    return figure
 
 
 def _interval_row(interval: Mapping[str, Any] | None) -> list[float]:

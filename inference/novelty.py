@@ -167,7 +167,9 @@ def ks_rule(
     the log keeps p-values far below α apart, floored at 1e-30).
     """
     if samples not in EMBEDDING_SAMPLES:
-        raise ValueError(f"samples={samples!r}: allowed {EMBEDDING_SAMPLES}")
+        raise ValueError(
+            f"ks_rule samples = {samples!r} is not allowed: one of {EMBEDDING_SAMPLES}"
+        )
 
     def last_kept(sequence, kept):
         positions = jnp.arange(kept.shape[0])

@@ -147,7 +147,7 @@ class NeuralEpisodeLog(NamedTuple):
     occupant: jax.Array  # int32, true occupant index
     identified: jax.Array  # int32, pool entry with the smallest KS distance; −1 if declared new
     closest: jax.Array  # int32, pool entry with the smallest KS distance (even if declared new)
-    updated_entry: jax.Array  # int32, entry the episode was matched to or created
+    updated_entry: jax.Array  # int32, entry the episode was matched to or created (−1 at test)
     declared_new: jax.Array  # bool
     novelty_score: jax.Array  # float, −log10 of the largest KS p-value against the known entries
     loss: jax.Array  # float, mean TD loss of the episode's updates (NaN at test)
@@ -353,8 +353,8 @@ def run_neural_shs(
             key, state.online, home_params, occupant, config.test_epsilon
         )
         decision = _identify(config, state.online, pool, settled, valid)
-        entry = jnp.where(decision.is_new, -1, decision.closest).astype(jnp.int32)
-        return carry, log_of(1, occupant, decision, entry, jnp.float32(jnp.nan), totals)
+        nothing_updated = jnp.int32(-1)  # the pool is frozen at test
+        return carry, log_of(1, occupant, decision, nothing_updated, jnp.float32(jnp.nan), totals)
 
     who = jax.random.randint(key_who, (train_episodes,), 0, n_occupants)
     (state, pool, _), train_log = jax.lax.scan(

@@ -97,7 +97,7 @@ class QOutput(NamedTuple):
 
     q_values: jax.Array  # (S, 5), Q of each SHS action at each step
     embedding: jax.Array  # (E,), the sequence's embedding at its last unmasked step
-    step_embeddings: jax.Array  # (S, E), the embedding after each step (masked steps repeat)
+    step_embeddings: jax.Array  # (S, E), the embedding after each step (LSTM: masked steps repeat)
 
 
 def _check_positive(owner: str, name: str, value) -> None:

@@ -252,9 +252,7 @@ def replayed(run, params):
     with the final network and pool: (occupants, episodes, totals, decisions)."""
     config, result, _ = run
     _, _, key_test, _, key_order = jax.random.split(jax.random.key(SEED), 5)
-    order = jax.random.permutation(
-        key_order, jnp.repeat(jnp.arange(N_OCCUPANTS), TEST_EPISODES)
-    )
+    order = jax.random.permutation(key_order, jnp.repeat(jnp.arange(N_OCCUPANTS), TEST_EPISODES))
     network = result.train_state.online
     play = applied_player(config)
     episodes, settled, valid, totals = play(
@@ -270,7 +268,9 @@ def test_log_shapes_and_phases(run):
     n_episodes = TRAIN_EPISODES + N_OCCUPANTS * TEST_EPISODES
     for name, value in log._asdict().items():
         assert value.shape == (n_episodes,), name
-    np.testing.assert_array_equal(log.phase, [0] * TRAIN_EPISODES + [1] * (n_episodes - TRAIN_EPISODES))
+    np.testing.assert_array_equal(
+        log.phase, [0] * TRAIN_EPISODES + [1] * (n_episodes - TRAIN_EPISODES)
+    )
     testing = log.phase == 1
     np.testing.assert_array_equal(np.bincount(log.occupant[testing]), [TEST_EPISODES] * 2)
     assert set(log.occupant[~testing]) <= {0, 1}
@@ -316,7 +316,7 @@ def test_test_phase_identifies_among_the_trained_entries(run):
     known = set(np.flatnonzero(np.asarray(result.pool.active)))
     assert set(log.identified[testing]) <= known | {-1}
     assert set(log.closest[testing]) <= known
-    np.testing.assert_array_equal(log.updated_entry[testing], log.identified[testing])
+    assert np.all(log.updated_entry[testing] == -1)  # the pool is frozen at test
 
 
 def test_test_phase_uses_the_final_network_and_an_unchanged_pool(run, replayed):

@@ -11,11 +11,11 @@ import shutil
 import numpy as np
 import pytest
 
+from experiments.figures import grouped_bars_figure
 from experiments.report import (
     REPORT_NAME,
     TH_STEPS_FIGURE,
     format_interval,
-    grouped_bars_figure,
     write_report,
 )
 

@@ -196,7 +196,7 @@ def test_ks_rule_components_is_the_ks_test_of_the_last_kept_embedding(rng):
     episode[KS_STEPS - 1] = HUGE  # the last step: would reject every test if it were used
     last_kept = [episode[KS_STEPS - 6], pool[0, 19], pool[1, KS_STEPS - 1]]
     references = [asymptotic_ks(last_kept[0], stored) for stored in last_kept[1:]]
-    for entry, (statistic, p_value) in enumerate(references):
+    for entry, (_, p_value) in enumerate(references):
         alone = np.arange(2) == entry
         decision = ks_rule(episode, mask, pool, pool_mask, active=alone, samples="components")
         # p is a strictly decreasing function of D, so p agreeing pins D to scipy's value;
@@ -231,5 +231,5 @@ def test_ks_rule_score_is_the_largest_p_value_of_the_active_entries(rng):
 
 def test_ks_rule_rejects_an_unknown_sample_kind(rng):
     pool = embedding_episodes(rng, [0.0])
-    with pytest.raises(ValueError, match=r"samples='last'.*'steps'.*'components'"):
+    with pytest.raises(ValueError, match=r"samples = 'last' is not allowed.*'steps'.*'components'"):
         ks_rule(pool[0], np.ones(KS_STEPS, bool), pool, all_kept(1), samples="last")
