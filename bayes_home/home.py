@@ -61,6 +61,7 @@ __all__ = [
     "home_params",
     "make_home",
     "initial_tables",
+    "sure_of_action",
     "undoes_shs_action",
 ]
 
@@ -277,6 +278,18 @@ def undoes_shs_action(shs_action, occupant_action) -> jax.Array:
     occupant decT). ``none`` is never undone."""
     reverse = (jnp.asarray(shs_action) ^ 1) + 2  # incT <-> decT, incH <-> decH, as occupant codes
     return (shs_action != SHS_NONE) & (occupant_action == reverse)
+
+
+def sure_of_action(q_values, action, confidence) -> jax.Array:
+    """Whether an SHS's Q-values (5,) make ``action`` safe to apply ahead of the occupant.
+
+    In shadow training an SHS's reward is 0 when it matches the occupant's primitive and −1
+    otherwise, and the next state does not depend on its action, so Q(a) − Q(none) estimates
+    P(occupant presses a) − P(occupant leaves TH). ``action`` is applied only if that margin is at
+    least 2·confidence − 1 (``none`` always is): e.g. confidence 0.9 asks for 0.8.
+    """
+    margin = q_values[action] - q_values[SHS_NONE]
+    return (action == SHS_NONE) | (margin >= 2 * confidence - 1)
 
 
 def make_home(home: HomeConfig, training: TrainingConfig | None = None) -> Home:

@@ -19,8 +19,9 @@ Choices where the paper is silent (README):
 - With every pool slot in use, an episode declared new updates the closest entry instead.
 - Identification: the entry with the highest final belief, unless the rule declares the episode
   new (then −1).
-- When applied, the SHS acts only once its belief in one entry reaches ``confidence`` (0.9), and
-  not after the occupant has undone one of its moves in the episode.
+- When applied, the SHS acts only once its belief in one entry reaches ``confidence`` (0.9), only
+  with an action its Q-values are sure of (``action_confidence``), and not after the occupant has
+  undone one of its moves in the episode.
 
 Everything is pure JAX: ``run_poshs(key, ...)`` is jit-able and ``jax.vmap`` runs many seeds.
 """
@@ -36,7 +37,14 @@ import jax
 import jax.numpy as jnp
 
 from bayes_home.config import N_ACTIVITIES, HomeConfig
-from bayes_home.home import SHS_ACTIONS, SHS_NONE, HomeParams, make_home, undoes_shs_action
+from bayes_home.home import (
+    SHS_ACTIONS,
+    SHS_NONE,
+    HomeParams,
+    make_home,
+    sure_of_action,
+    undoes_shs_action,
+)
 from inference.estimators import moments_to_preferences, moving_average_update
 from inference.filter import (
     FilterConfig,
@@ -92,6 +100,12 @@ class PoshsConfig:
     # (indifferent to humidity, content anywhere in its band) stays there, and its readings then
     # look like someone else's. 0 = always act (the paper).
     confidence: float = 0.9
+    # [choice] ... and only when its Q-values say the occupant is sure to press that button:
+    # Q_net(a) − Q_net(none) ≥ 2·action_confidence − 1 (``bayes_home.home.sure_of_action``). A
+    # move the occupant would not have made leaves it at a TH off its usual path, where a frozen
+    # occupant's policy is untrained (measured: seed 4, N = 4, one wrong decH → reward 8
+    # instead of 281). 0 = no such check.
+    action_confidence: float = 0.9
     # [choice] Once the occupant undoes an SHS move in an episode, the SHS stops acting in it:
     # an SHS sure of the wrong occupant would otherwise fight it until the timer.
     yield_on_override: bool = True
@@ -125,8 +139,9 @@ class PoshsConfig:
         for name in ("epsilon_min", "test_epsilon"):
             if not 0 <= getattr(self, name) <= 1:
                 fail(name, "a probability in [0, 1]")
-        if not 0 <= self.confidence <= 1:
-            fail("confidence", "a probability in [0, 1]")
+        for name in ("confidence", "action_confidence"):
+            if not 0 <= getattr(self, name) <= 1:
+                fail(name, "a probability in [0, 1]")
         if not 0 <= self.moving_average <= 1:
             fail("moving_average", "a weight in [0, 1]")
 
@@ -256,7 +271,8 @@ def _make_episode(config: PoshsConfig, home: HomeConfig, applied: bool, learning
             action = _epsilon_greedy(key_act, q_net, known, epsilon)
             if applied:  # act ahead of the occupant only when it is known who is home
                 confident = belief_probabilities(belief).max() >= config.confidence
-                action = jnp.where(confident & ~overridden, action, SHS_NONE)
+                sure = sure_of_action(q_net, action, config.action_confidence)
+                action = jnp.where(confident & sure & ~overridden, action, SHS_NONE)
             next_obs, state, shs_reward, done, record = env.step(
                 key_env, state, action, home_params
             )

@@ -52,7 +52,7 @@ from bayes_home.baselines.networks import (
     encode_step,
 )
 from bayes_home.config import HomeConfig
-from bayes_home.home import SHS_NONE, HomeParams, make_home, undoes_shs_action
+from bayes_home.home import SHS_NONE, HomeParams, make_home, sure_of_action, undoes_shs_action
 from inference.novelty import EMBEDDING_SAMPLES, KS_ALPHA_LSTM, KS_ALPHA_TRANSFORMER, ks_rule
 
 __all__ = [
@@ -86,9 +86,8 @@ class NeuralShsConfig:
     updates_per_episode: int = 2  # [choice] Adam steps after each training episode
     shadow_training: bool = True  # SPEC §4 [choice]: training actions scored, not applied
     # [choice] An applied SHS acts only when its Q-values say the occupant is this sure to press
-    # the button: in shadow training Q(a) − Q(none) estimates P(occupant presses a) − P(it does
-    # not change TH), so the action is taken only if that is at least 2·confidence − 1. The
-    # analogue of the POSHS's belief threshold; 0 = act on any greedy action (the paper).
+    # the button (``bayes_home.home.sure_of_action``: Q(a) − Q(none) ≥ 2·confidence − 1), as the
+    # POSHS's ``action_confidence``; 0 = act on any greedy action (the paper).
     confidence: float = 0.9
     yield_on_override: bool = True  # [choice] as the POSHS: stop acting once the occupant undoes
     test_epsilon: float = 0.0  # [choice] as the POSHS: the test measures the greedy SHS
@@ -191,8 +190,7 @@ def _episode_player(config: NeuralShsConfig, home: HomeConfig, applied: bool):
             cache, q_values = network.step(cache, position, x)
             action = epsilon_greedy(key_act, q_values, epsilon)
             if applied:  # act ahead of the occupant only when sure what it would do
-                margin = q_values[action] - q_values[SHS_NONE]
-                sure = margin >= 2 * config.confidence - 1
+                sure = sure_of_action(q_values, action, config.confidence)
                 action = jnp.where(sure & ~overridden, action, SHS_NONE)
             next_obs, state, shs_reward, done, record = env.step(
                 key_env, state, action, home_params

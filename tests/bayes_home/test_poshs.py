@@ -226,6 +226,7 @@ def test_init_pool_is_empty(representation, n_activities):
         ("epsilon_min", -0.01),
         ("test_epsilon", 1.5),
         ("confidence", 1.01),
+        ("action_confidence", -0.1),
         ("moving_average", 2.0),
     ],
 )
@@ -402,6 +403,14 @@ def test_confidence_one_acts_only_on_a_certain_belief(certain_only, params, solo
     assert (gate < 1.0).any() and (gate == 1.0).any()  # both branches happened
     for got, sent in zip(returned, pool, strict=True):  # learning=False: the pool is unchanged
         np.testing.assert_array_equal(np.asarray(got), np.asarray(sent))
+
+
+def test_a_move_the_q_values_are_unsure_of_is_not_applied(certain_only, params, solo):
+    pool = _decrease_temperature_pool(solo[2], [True, True, False])
+    # decT beats none by 0.5 only: below 2·0.9 − 1 = 0.8 (PoshsConfig.action_confidence).
+    unsure = pool._replace(q=jnp.where(pool.q == 0.0, -0.5, pool.q))
+    _, log = certain_only(jax.random.key(SEED), unsure, params, 0, 0.0)
+    assert np.all(np.asarray(log.shs_action) == SHS_NONE)
 
 
 def test_split_belief_never_acts(certain_only, params, solo):
