@@ -13,12 +13,12 @@ step features, with a target network synced every C updates (``bayes_home.baseli
   ``batch_episodes − 1`` episodes drawn from the memory (the paper fits on the episode's memory;
   [choice] replaying earlier episodes keeps the other occupants from being forgotten).
 - **Identification.** The network embeds an episode's valid steps (the occupant ``continue``s or
-  ``leave``s, so the TH is what it settled on): the LSTM's hidden state, the Transformer's encoder
-  output, after each of them. The pool keeps, per known occupant, the valid steps of the latest
-  episode matched to it; at the end of an episode the current network embeds the episode and
-  every stored one ([choice] so that both come from the same weights), and
-  ``inference.novelty.ks_rule`` compares them: new if every KS test rejects (p ≤ α), else the
-  stored occupant with the smallest KS distance D.
+  ``leave``s, so the TH is what it settled on; the SHS's action feature set to ``none``): the
+  LSTM's hidden state, the Transformer's encoder output, after each of them. The pool keeps,
+  per known occupant, the valid steps of the latest episode matched to it; at the end of an
+  episode the current network embeds the episode and every stored one ([choice] so that both
+  come from the same weights), and ``inference.novelty.ks_rule`` compares them: new if every KS
+  test rejects (p ≤ α), else the stored occupant with the smallest KS distance D.
 
 Test episodes use the trained network greedily (ε = ``test_epsilon``), with the SHS's action
 applied before the occupant acts, and change neither the network nor the pool. As with the POSHS,
@@ -213,12 +213,10 @@ def _episode_player(config: NeuralShsConfig, home: HomeConfig, applied: bool):
         ends = record.active & ~jnp.roll(record.active, -1).at[-1].set(False)
         episode = Batch(x, actions, rewards, record.active, ends)
         valid = record.valid & record.active
+        # [choice] What the occupant settled on, without the SHS's actions: an applied SHS's
+        # moves at test would otherwise make every test episode look unlike the shadow ones.
         settled = features_of(
-            record.activity,
-            record.temperature,
-            record.humidity,
-            record.occupant_action,
-            record.shs_action,
+            record.activity, record.temperature, record.humidity, record.occupant_action, SHS_NONE
         )
         totals = (
             record.reward.sum(),
