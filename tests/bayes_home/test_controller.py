@@ -61,12 +61,10 @@ def applied_player(config: NeuralShsConfig):
     return jax.jit(jax.vmap(play, in_axes=(0, None, None, 0, None)))
 
 
-def decoded_actions(settled) -> tuple[np.ndarray, np.ndarray]:
-    """(occupant action, SHS action) of each step, read back from the settled step features."""
+def decoded_occupant_actions(settled) -> np.ndarray:
+    """The occupant's action at each step, read back from the settled step features."""
     settled = np.asarray(settled)
-    occupant = np.rint(settled[..., 3] * (len(OCCUPANT_ACTIONS) - 1)).astype(np.int32)
-    shs = np.rint(settled[..., 4] * (len(SHS_ACTIONS) - 1)).astype(np.int32)
-    return occupant, shs
+    return np.rint(settled[..., 3] * (len(OCCUPANT_ACTIONS) - 1)).astype(np.int32)
 
 
 def greedy_margin(network, features) -> tuple[np.ndarray, np.ndarray]:
@@ -402,8 +400,9 @@ def test_applied_shs_yields_once_the_occupant_undoes_a_move(params):
     keys = jax.random.split(jax.random.key(SEED + 3), GATE_KEYS)
     episodes, settled, _, totals = applied_player(config)(keys, network, params, occupants, 1.0)
     active, actions = np.asarray(episodes.mask), np.asarray(episodes.actions)
-    occupant_action, shs_action = decoded_actions(settled)
-    np.testing.assert_array_equal(shs_action[active], actions[active])  # the decoding is right
+    occupant_action = decoded_occupant_actions(settled)
+    # the settled features carry what the occupant did, never the SHS's action
+    np.testing.assert_array_equal(np.asarray(settled)[..., 4][active], 1.0)  # `none`, scaled
     assert np.asarray(totals[3]).sum() > 0  # random actions (ε = 1) through an open gate
     undone = np.asarray(undoes_shs_action(actions, occupant_action)) & active
     assert undone.any()  # the occupant did undo a move somewhere
