@@ -47,11 +47,12 @@ from bayes_home.baselines.dqn import (
 )
 from bayes_home.baselines.networks import (
     N_FEATURES,
+    N_SHS_ACTIONS,
     LstmQNetwork,
     TransformerQNetwork,
     encode_step,
 )
-from bayes_home.config import HomeConfig
+from bayes_home.config import N_ACTIVITIES, HomeConfig
 from bayes_home.home import SHS_NONE, HomeParams, make_home, sure_of_action, undoes_shs_action
 from inference.novelty import EMBEDDING_SAMPLES, KS_ALPHA_LSTM, KS_ALPHA_TRANSFORMER, ks_rule
 
@@ -89,6 +90,10 @@ class NeuralShsConfig:
     # the button (``bayes_home.home.sure_of_action``: Q(a) − Q(none) ≥ 2·confidence − 1), as the
     # POSHS's ``action_confidence``; 0 = act on any greedy action (the paper).
     confidence: float = 0.9
+    # [choice] ... and only where the occupants pressed that button in at least ``confidence`` of
+    # the training steps at this (activity, T, H): counts, unlike the network's Q-values, are
+    # calibrated (the POSHS's per-state Q-tables hold the same knowledge).
+    press_evidence: bool = True
     yield_on_override: bool = True  # [choice] as the POSHS: stop acting once the occupant undoes
     test_epsilon: float = 0.0  # [choice] as the POSHS: the test measures the greedy SHS
 
@@ -160,6 +165,7 @@ class NeuralResult(NamedTuple):
     log: NeuralEpisodeLog
     train_state: TrainState
     pool: EmbeddingPool
+    presses: jax.Array  # (3, nT, nH, 5) what occupants pressed at each state in training
 
 
 def _episode_player(config: NeuralShsConfig, home: HomeConfig, applied: bool):
@@ -172,7 +178,11 @@ def _episode_player(config: NeuralShsConfig, home: HomeConfig, applied: bool):
     def features_of(activity, temperature, humidity, occupant_action, shs_action):
         return encode_step(activity, temperature, humidity, occupant_action, shs_action, home.grid)
 
-    def play(key, network, home_params: HomeParams, occupant, epsilon):
+    grid = home.grid
+    count_shape = (N_ACTIVITIES, grid.n_temperatures, grid.n_humidities, N_SHS_ACTIONS)
+
+    def play(key, network, home_params: HomeParams, occupant, epsilon, presses):
+        """``presses`` (3, nT, nH, 5): what occupants pressed at each state so far."""
         key_reset, key_steps = jax.random.split(key)
         obs, state = env.reset(key_reset, home_params, occupant)
 
@@ -191,6 +201,10 @@ def _episode_player(config: NeuralShsConfig, home: HomeConfig, applied: bool):
             action = epsilon_greedy(key_act, q_values, epsilon)
             if applied:  # act ahead of the occupant only when sure what it would do
                 sure = sure_of_action(q_values, action, config.confidence)
+                if config.press_evidence:
+                    seen = presses[obs.activity, obs.temperature_index, obs.humidity_index]
+                    share = seen[action] / jnp.maximum(seen.sum(), 1.0)
+                    sure = sure & (share >= config.confidence)
                 action = jnp.where(sure & ~overridden, action, SHS_NONE)
             next_obs, state, shs_reward, done, record = env.step(
                 key_env, state, action, home_params
@@ -224,7 +238,13 @@ def _episode_player(config: NeuralShsConfig, home: HomeConfig, applied: bool):
             record.shs_reward.sum(),
             (record.active & (record.shs_action != SHS_NONE)).sum(),
         )
-        return episode, settled, valid, totals
+        # What the occupant pressed (as an SHS action; `none` when not setting TH) where it acted.
+        t_index = jnp.rint((record.temperature - grid.temperature_min) / grid.temperature_step)
+        h_index = jnp.rint((record.humidity - grid.humidity_min) / grid.humidity_step)
+        pressed = jnp.where(record.occupant_action >= 2, record.occupant_action - 2, SHS_NONE)
+        here = (record.activity, t_index.astype(jnp.int32), h_index.astype(jnp.int32), pressed)
+        episode_presses = jnp.zeros(count_shape).at[here].add(record.active)
+        return episode, settled, valid, totals, episode_presses
 
     return play
 
@@ -315,13 +335,14 @@ def run_neural_shs(
         )
 
     def train_episode(carry, inputs):
-        state, pool, memory = carry
+        state, pool, memory, presses = carry
         key, index, occupant = inputs
         key_play, key_replay = jax.random.split(key)
         epsilon = exploration_rate(q_learning, index, train_episodes)
-        episode, settled, valid, totals = play_training(
-            key_play, state.online, home_params, occupant, epsilon
+        episode, settled, valid, totals, episode_presses = play_training(
+            key_play, state.online, home_params, occupant, epsilon, presses
         )
+        presses = presses + episode_presses
         decision = _identify(config, state.online, pool, settled, valid)
         pool, entry = _pool_update(pool, decision, settled, valid)
         memory = jax.tree.map(
@@ -340,27 +361,30 @@ def run_neural_shs(
         state, losses = jax.lax.scan(
             update, state, jax.random.split(key_replay, config.updates_per_episode)
         )
-        return (state, pool, memory), log_of(0, occupant, decision, entry, losses.mean(), totals)
+        log = log_of(0, occupant, decision, entry, losses.mean(), totals)
+        return (state, pool, memory, presses), log
 
     def test_episode(carry, inputs):
-        state, pool = carry
+        state, pool, presses = carry
         key, occupant = inputs
-        _, settled, valid, totals = play_test(
-            key, state.online, home_params, occupant, config.test_epsilon
+        _, settled, valid, totals, _ = play_test(
+            key, state.online, home_params, occupant, config.test_epsilon, presses
         )
         decision = _identify(config, state.online, pool, settled, valid)
         nothing_updated = jnp.int32(-1)  # the pool is frozen at test
         return carry, log_of(1, occupant, decision, nothing_updated, jnp.float32(jnp.nan), totals)
 
     who = jax.random.randint(key_who, (train_episodes,), 0, n_occupants)
-    (state, pool, _), train_log = jax.lax.scan(
+    grid = home.grid
+    no_presses = jnp.zeros((N_ACTIVITIES, grid.n_temperatures, grid.n_humidities, N_SHS_ACTIONS))
+    (state, pool, _, presses), train_log = jax.lax.scan(
         train_episode,
-        (state, pool, memory),
+        (state, pool, memory, no_presses),
         (jax.random.split(key_train, train_episodes), jnp.arange(train_episodes), who),
     )
     order = jax.random.permutation(key_order, jnp.repeat(jnp.arange(n_occupants), test_episodes))
     _, test_log = jax.lax.scan(
-        test_episode, (state, pool), (jax.random.split(key_test, order.shape[0]), order)
+        test_episode, (state, pool, presses), (jax.random.split(key_test, order.shape[0]), order)
     )
     log = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), train_log, test_log)
-    return NeuralResult(log=log, train_state=state, pool=pool)
+    return NeuralResult(log=log, train_state=state, pool=pool, presses=presses)

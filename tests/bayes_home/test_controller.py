@@ -56,9 +56,16 @@ def run_config(network: str, **overrides) -> NeuralShsConfig:
 
 
 def applied_player(config: NeuralShsConfig):
-    """jit(vmap) of an applied episode over (key, occupant); the network, params and ε shared."""
+    """jit(vmap) of an applied episode over (key, occupant); the network, params, ε and the
+    occupants' press counts shared."""
     play = _episode_player(config, HOME, applied=True)
-    return jax.jit(jax.vmap(play, in_axes=(0, None, None, 0, None)))
+    return jax.jit(jax.vmap(play, in_axes=(0, None, None, 0, None, None)))
+
+
+def no_presses():
+    """Press counts of a controller that has seen nothing: (3, nT, nH, 5) zeros."""
+    grid = HOME.grid
+    return jnp.zeros((3, grid.n_temperatures, grid.n_humidities, len(SHS_ACTIONS)))
 
 
 def decoded_occupant_actions(settled) -> np.ndarray:
@@ -253,8 +260,13 @@ def replayed(run, params):
     order = jax.random.permutation(key_order, jnp.repeat(jnp.arange(N_OCCUPANTS), TEST_EPISODES))
     network = result.train_state.online
     play = applied_player(config)
-    episodes, settled, valid, totals = play(
-        jax.random.split(key_test, order.shape[0]), network, params, order, config.test_epsilon
+    episodes, settled, valid, totals, _ = play(
+        jax.random.split(key_test, order.shape[0]),
+        network,
+        params,
+        order,
+        config.test_epsilon,
+        result.presses,
     )
     identify = jax.jit(jax.vmap(partial(_identify, config), in_axes=(None, None, 0, 0)))
     decisions = identify(network, result.pool, settled, valid)
@@ -375,12 +387,17 @@ GATE_KEYS = 4  # episodes per gate check
 
 def test_applied_shs_acts_only_when_the_q_margin_clears_the_threshold(params):
     config = NeuralShsConfig(
-        network="transformer", confidence=GATE_CONFIDENCE, yield_on_override=False
+        network="transformer",
+        confidence=GATE_CONFIDENCE,
+        yield_on_override=False,
+        press_evidence=False,  # the Q-margin alone
     )
     network = build_network(config, jax.random.key(5))
     occupants = jnp.arange(GATE_KEYS) % N_OCCUPANTS
     keys = jax.random.split(jax.random.key(SEED + 2), GATE_KEYS)
-    episodes, _, _, totals = applied_player(config)(keys, network, params, occupants, 0.0)
+    episodes, _, _, totals, _ = applied_player(config)(
+        keys, network, params, occupants, 0.0, no_presses()
+    )
     active, actions = np.asarray(episodes.mask), np.asarray(episodes.actions)
     greedy, margin = greedy_margin(network, episodes.features)
     threshold = 2 * GATE_CONFIDENCE - 1
@@ -394,11 +411,13 @@ def test_applied_shs_acts_only_when_the_q_margin_clears_the_threshold(params):
 
 
 def test_applied_shs_yields_once_the_occupant_undoes_a_move(params):
-    config = NeuralShsConfig(network="lstm", confidence=0.0)  # gate open: margins ≥ −1 pass
+    config = NeuralShsConfig(network="lstm", confidence=0.0)  # gates open: margins ≥ −1, share ≥ 0
     network = build_network(config, jax.random.key(6))
     occupants = jnp.arange(GATE_KEYS) % N_OCCUPANTS
     keys = jax.random.split(jax.random.key(SEED + 3), GATE_KEYS)
-    episodes, settled, _, totals = applied_player(config)(keys, network, params, occupants, 1.0)
+    episodes, settled, _, totals, _ = applied_player(config)(
+        keys, network, params, occupants, 1.0, no_presses()
+    )
     active, actions = np.asarray(episodes.mask), np.asarray(episodes.actions)
     occupant_action = decoded_occupant_actions(settled)
     # the settled features carry what the occupant did, never the SHS's action
@@ -409,3 +428,27 @@ def test_applied_shs_yields_once_the_occupant_undoes_a_move(params):
     for episode in np.flatnonzero(undone.any(1)):
         after = np.arange(HOME.max_steps) > np.argmax(undone[episode])
         assert (actions[episode][after & active[episode]] == SHS_NONE).all(), episode
+
+
+def test_applied_shs_needs_evidence_of_the_press_where_it_acts(params):
+    # The margin test's setting, where the Q-margin alone lets moves through: without any
+    # recorded press at a state, the press-evidence rule lets none through.
+    config = NeuralShsConfig(network="transformer", confidence=GATE_CONFIDENCE)
+    network = build_network(config, jax.random.key(5))
+    occupants = jnp.arange(GATE_KEYS) % N_OCCUPANTS
+    keys = jax.random.split(jax.random.key(SEED + 2), GATE_KEYS)
+    play = applied_player(config)
+    _, _, _, totals, _ = play(keys, network, params, occupants, 0.0, no_presses())
+    assert np.asarray(totals[3]).sum() == 0
+    # Every button pressed equally often everywhere: no share reaches 0.55 either.
+    _, _, _, totals, _ = play(keys, network, params, occupants, 0.0, no_presses() + 1.0)
+    assert np.asarray(totals[3]).sum() == 0
+
+
+def test_press_counts_record_what_the_occupant_pressed(run):
+    config, result, log = run
+    presses = np.asarray(result.presses)
+    training = log.phase == 0
+    # one count per real training step: TH presses plus steps without one (`none`)
+    assert presses.sum() > 0 and presses.min() >= 0
+    assert presses[..., :4].sum() == log.th_steps[training].sum()
