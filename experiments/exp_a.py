@@ -78,6 +78,7 @@ __all__ = [
     "UnitResult",
     "Variant",
     "load_exp_a_config",
+    "poshs_config_from_table",
     "run_exp_a",
     "format_table",
     "run_unit",
@@ -281,6 +282,15 @@ class UnitResult(NamedTuple):
 # -- configuration files ---------------------------------------------------------------------
 
 
+def poshs_config_from_table(table: dict[str, Any]) -> PoshsConfig:
+    """A ``PoshsConfig`` from a TOML ``[poshs]`` table (with ``[poshs.filter]`` and its prior)."""
+    poshs = dict(table)
+    filter_table = dict(poshs.pop("filter", {}))
+    prior = config_from_table(PreferencePrior, filter_table.pop("prior", {}), "poshs.filter.prior")
+    poshs_filter = config_from_table(FilterConfig, {**filter_table, "prior": prior}, "poshs.filter")
+    return config_from_table(PoshsConfig, {**poshs, "filter": poshs_filter}, "poshs")
+
+
 def load_exp_a_config(path: str | Path = DEFAULT_CONFIG) -> ExpAConfig:
     """Read an ``ExpAConfig`` from TOML: top-level settings, ``[home]`` (with ``[home.grid]``),
     ``[occupant_training]``, ``[poshs]`` (with ``[poshs.filter]``) and ``[[variants]]``."""
@@ -289,15 +299,12 @@ def load_exp_a_config(path: str | Path = DEFAULT_CONFIG) -> ExpAConfig:
     simulation = SimulationConfig.from_dict(
         {"home": table.pop("home", {}), "training": table.pop("occupant_training", {})}
     )
-    poshs = dict(table.pop("poshs", {}))
-    filter_table = dict(poshs.pop("filter", {}))
-    prior = config_from_table(PreferencePrior, filter_table.pop("prior", {}), "poshs.filter.prior")
-    poshs_filter = config_from_table(FilterConfig, {**filter_table, "prior": prior}, "poshs.filter")
+    poshs = poshs_config_from_table(table.pop("poshs", {}))
     variants = [config_from_table(Variant, v, "variants") for v in table.pop("variants", [])]
     settings = {
         "home": simulation.home,
         "occupant_training": simulation.training,
-        "poshs": config_from_table(PoshsConfig, {**poshs, "filter": poshs_filter}, "poshs"),
+        "poshs": poshs,
     }
     if variants:
         settings["variants"] = tuple(variants)
@@ -317,7 +324,7 @@ def _poshs_runner(home: HomeConfig, config: PoshsConfig, train_episodes: int, te
     return jax.jit(jax.vmap(run))
 
 
-def _noveltyscores_per_seed(pool, poshs: PoshsConfig, episode, active):
+def _novelty_scores(pool, poshs: PoshsConfig, episode, active):
     """(JSD score, Bayes score) of one episode against the pool slots in ``active``."""
     activity, temperature, humidity, valid = episode
     moments = moments_from_observations(activity, temperature, humidity, valid, poshs.n_activities)
@@ -352,10 +359,8 @@ def _rocscores_per_seed(pool, poshs: PoshsConfig, episodes, occupant, entry_to_o
     (``entry_to_occupant == occupant``) removed."""
 
     def one(episode, true):
-        known = _noveltyscores_per_seed(pool, poshs, episode, pool.active)
-        new = _noveltyscores_per_seed(
-            pool, poshs, episode, pool.active & (entry_to_occupant != true)
-        )
+        known = _novelty_scores(pool, poshs, episode, pool.active)
+        new = _novelty_scores(pool, poshs, episode, pool.active & (entry_to_occupant != true))
         return known, new
 
     return jax.vmap(one)(episodes, occupant)

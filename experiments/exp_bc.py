@@ -68,7 +68,6 @@ from experiments.metrics import NEW, interval_over_seeds, map_entries_to_occupan
 from inference.files import atomic_write
 from inference.filter import FilterConfig
 from inference.novelty import TAU_TWO_OCCUPANTS
-from models import PreferencePrior
 
 __all__ = [
     "DEFAULT_CONFIGS",
@@ -270,17 +269,13 @@ def load_neural_experiment_config(path: str | Path) -> NeuralExperimentConfig:
     q_learning = config_from_table(
         QLearningConfig, neural.pop("q_learning", {}), "neural.q_learning"
     )
-    poshs = dict(table.pop("poshs", {}))
-    filter_table = dict(poshs.pop("filter", {}))
-    prior = config_from_table(PreferencePrior, filter_table.pop("prior", {}), "poshs.filter.prior")
-    poshs_filter = config_from_table(FilterConfig, {**filter_table, "prior": prior}, "poshs.filter")
     settings = {
         "home": simulation.home,
         "occupant_training": simulation.training,
         "neural": config_from_table(
             NeuralShsConfig, {**neural, "q_learning": q_learning}, "neural"
         ),
-        "poshs": config_from_table(PoshsConfig, {**poshs, "filter": poshs_filter}, "poshs"),
+        "poshs": exp_a.poshs_config_from_table(table.pop("poshs", {})),
     }
     return config_from_table(NeuralExperimentConfig, {**table, **settings}, str(path))
 
