@@ -61,6 +61,7 @@ __all__ = [
     "home_params",
     "make_home",
     "initial_tables",
+    "shs_protocol",
     "sure_of_action",
     "undoes_shs_action",
 ]
@@ -278,6 +279,21 @@ def undoes_shs_action(shs_action, occupant_action) -> jax.Array:
     occupant decT). ``none`` is never undone."""
     reverse = (jnp.asarray(shs_action) ^ 1) + 2  # incT <-> decT, incH <-> decH, as occupant codes
     return (shs_action != SHS_NONE) & (occupant_action == reverse)
+
+
+def shs_protocol(key_who, key_order, n_occupants: int, train_episodes: int, test_episodes: int):
+    """Who is home in each episode of an SHS's training and test (SPEC §8): a random occupant per
+    training episode, then ``test_episodes`` per occupant in a random order.
+
+    Returns (who (train_episodes,), order (n_occupants · test_episodes,)).
+    """
+    if train_episodes < 1 or test_episodes < 1:
+        raise ValueError(
+            f"train_episodes = {train_episodes}, test_episodes = {test_episodes}: both must be ≥ 1"
+        )
+    who = jax.random.randint(key_who, (train_episodes,), 0, n_occupants)
+    order = jax.random.permutation(key_order, jnp.repeat(jnp.arange(n_occupants), test_episodes))
+    return who, order
 
 
 def sure_of_action(q_values, action, confidence) -> jax.Array:

@@ -42,6 +42,7 @@ from bayes_home.home import (
     SHS_NONE,
     HomeParams,
     make_home,
+    shs_protocol,
     sure_of_action,
     undoes_shs_action,
 )
@@ -400,14 +401,11 @@ def run_poshs(
     ε = ``epsilon_min``; the POSHS keeps learning. jit with ``home``, ``config`` and the episode
     counts static; vmap over ``key`` and ``home_params`` to run many seeds.
     """
-    if train_episodes < 1 or test_episodes < 1:
-        raise ValueError(
-            f"train_episodes = {train_episodes}, test_episodes = {test_episodes}: both must be ≥ 1"
-        )
     n_occupants = home_params.pmv.shape[0]
     training = _make_episode(config, home, applied=not config.shadow_training)
     testing = _make_episode(config, home, applied=True, learning=config.learn_at_test)
     key_train, key_test, key_who, key_order = jax.random.split(key, 4)
+    who, order = shs_protocol(key_who, key_order, n_occupants, train_episodes, test_episodes)
 
     def train_step(pool, inputs):
         key, x, occupant = inputs
@@ -420,13 +418,11 @@ def run_poshs(
         key, occupant = inputs
         return testing(key, pool, home_params, occupant, config.test_epsilon)
 
-    who = jax.random.randint(key_who, (train_episodes,), 0, n_occupants)
     pool, train_log = jax.lax.scan(
         train_step,
         init_pool(config, home),
         (jax.random.split(key_train, train_episodes), jnp.arange(train_episodes), who),
     )
-    order = jax.random.permutation(key_order, jnp.repeat(jnp.arange(n_occupants), test_episodes))
     pool, test_log = jax.lax.scan(
         test_step, pool, (jax.random.split(key_test, order.shape[0]), order)
     )

@@ -53,7 +53,14 @@ from bayes_home.baselines.networks import (
     encode_step,
 )
 from bayes_home.config import N_ACTIVITIES, HomeConfig
-from bayes_home.home import SHS_NONE, HomeParams, make_home, sure_of_action, undoes_shs_action
+from bayes_home.home import (
+    SHS_NONE,
+    HomeParams,
+    make_home,
+    shs_protocol,
+    sure_of_action,
+    undoes_shs_action,
+)
 from inference.novelty import EMBEDDING_SAMPLES, KS_ALPHA_LSTM, KS_ALPHA_TRANSFORMER, ks_rule
 
 __all__ = [
@@ -292,15 +299,12 @@ def run_neural_shs(
     order, SHS applied, network and pool frozen. jit with ``home``, ``config`` and the episode
     counts static; vmap over ``key`` and ``home_params`` to run many seeds.
     """
-    if train_episodes < 1 or test_episodes < 1:
-        raise ValueError(
-            f"train_episodes = {train_episodes}, test_episodes = {test_episodes}: both must be ≥ 1"
-        )
     n_occupants = home_params.pmv.shape[0]
     q_learning = config.q_learning
     play_training = _episode_player(config, home, applied=not config.shadow_training)
     play_test = _episode_player(config, home, applied=True)
     key_network, key_train, key_test, key_who, key_order = jax.random.split(key, 5)
+    who, order = shs_protocol(key_who, key_order, n_occupants, train_episodes, test_episodes)
     length = home.max_steps
 
     state = init_train_state(key_network, lambda k: build_network(config, k), q_learning)
@@ -374,7 +378,6 @@ def run_neural_shs(
         nothing_updated = jnp.int32(-1)  # the pool is frozen at test
         return carry, log_of(1, occupant, decision, nothing_updated, jnp.float32(jnp.nan), totals)
 
-    who = jax.random.randint(key_who, (train_episodes,), 0, n_occupants)
     grid = home.grid
     no_presses = jnp.zeros((N_ACTIVITIES, grid.n_temperatures, grid.n_humidities, N_SHS_ACTIONS))
     (state, pool, _, presses), train_log = jax.lax.scan(
@@ -382,7 +385,6 @@ def run_neural_shs(
         (state, pool, memory, no_presses),
         (jax.random.split(key_train, train_episodes), jnp.arange(train_episodes), who),
     )
-    order = jax.random.permutation(key_order, jnp.repeat(jnp.arange(n_occupants), test_episodes))
     _, test_log = jax.lax.scan(
         test_episode, (state, pool, presses), (jax.random.split(key_test, order.shape[0]), order)
     )
