@@ -30,7 +30,8 @@ ACTIVITY_LENGTH = 40  # SPEC §3: progress counter t_k = 0 … 39 (authors' code
 BAND_PAPER = (0.25, 0.50)  # SPEC §2: the paper's comfort bands d_0.25 (default) and d_0.50.
 
 
-def _fail(owner: str, name: str, value: Any, allowed: str) -> None:
+def reject(owner: str, name: str, value: Any, allowed: str) -> None:
+    """Raise the configs' one error: ``owner.name = value is not allowed: allowed``."""
     raise ValueError(f"{owner}.{name} = {value!r} is not allowed: {allowed}")
 
 
@@ -53,16 +54,16 @@ class GridConfig:
             low, high = getattr(self, f"{prefix}_min"), getattr(self, f"{prefix}_max")
             step = getattr(self, f"{prefix}_step")
             if not step > 0:
-                _fail("grid", f"{prefix}_step", step, f"a positive step in {unit}")
+                reject("grid", f"{prefix}_step", step, f"a positive step in {unit}")
             if not high > low:
-                _fail("grid", f"{prefix}_max", high, f"greater than {prefix}_min = {low} {unit}")
+                reject("grid", f"{prefix}_max", high, f"greater than {prefix}_min = {low} {unit}")
             levels = (high - low) / step
             if abs(levels - round(levels)) > 1e-9:
-                _fail("grid", f"{prefix}_max", high, f"{prefix}_min plus a whole number of steps")
+                reject("grid", f"{prefix}_max", high, f"{prefix}_min plus a whole number of steps")
             reset = getattr(self, f"reset_{prefix}")
             position = (reset - low) / step
             if not (low <= reset <= high) or abs(position - round(position)) > 1e-9:
-                _fail(
+                reject(
                     "grid",
                     f"reset_{prefix}",
                     reset,
@@ -107,19 +108,19 @@ class OccupantSpec:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
-            _fail("occupant", "name", self.name, "a non-empty string")
+            reject("occupant", "name", self.name, "a non-empty string")
         owner = f"occupant {self.name!r}"
         met = tuple(float(m) for m in self.met)
         object.__setattr__(self, "met", met)
         if len(met) != N_ACTIVITIES:
-            _fail(owner, "met", self.met, f"exactly {N_ACTIVITIES} values, one per activity")
+            reject(owner, "met", self.met, f"exactly {N_ACTIVITIES} values, one per activity")
         for value in met:
             if not (math.isfinite(value) and value > 0):
-                _fail(owner, "met", self.met, "positive metabolic rates in met (e.g. 1.0–1.5)")
+                reject(owner, "met", self.met, "positive metabolic rates in met (e.g. 1.0–1.5)")
         if not (math.isfinite(self.clothing) and self.clothing >= 0):
-            _fail(owner, "clothing", self.clothing, "a non-negative insulation in clo")
+            reject(owner, "clothing", self.clothing, "a non-negative insulation in clo")
         if not (math.isfinite(self.band) and self.band > 0):
-            _fail(owner, "band", self.band, "a positive PMV half-width such as 0.25 or 0.5")
+            reject(owner, "band", self.band, "a positive PMV half-width such as 0.25 or 0.5")
 
     @classmethod
     def paper(cls, name: str, band: float = 0.25) -> OccupantSpec:
@@ -152,14 +153,14 @@ class HomeConfig:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
-            _fail("home", "max_steps", self.max_steps, "a whole number of steps ≥ 1")
+            reject("home", "max_steps", self.max_steps, "a whole number of steps ≥ 1")
         if self.skip_clamped_buttons not in CLAMPED_BUTTON_RULES:
-            _fail("home", "skip_clamped_buttons", self.skip_clamped_buttons,
+            reject("home", "skip_clamped_buttons", self.skip_clamped_buttons,
                   f"one of {list(CLAMPED_BUTTON_RULES)}")  # fmt: skip
         if not (math.isfinite(self.air_speed) and self.air_speed >= 0):
-            _fail("home", "air_speed", self.air_speed, "a non-negative speed in m/s")
+            reject("home", "air_speed", self.air_speed, "a non-negative speed in m/s")
         if not math.isfinite(self.mean_radiant_temperature):
-            _fail("home", "mean_radiant_temperature", self.mean_radiant_temperature, "finite °C")
+            reject("home", "mean_radiant_temperature", self.mean_radiant_temperature, "finite °C")
 
 
 @dataclass(frozen=True)
@@ -194,21 +195,23 @@ class TrainingConfig:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.episodes, int) and self.episodes >= 1):
-            _fail("training", "episodes", self.episodes, "a whole number of episodes ≥ 1")
+            reject("training", "episodes", self.episodes, "a whole number of episodes ≥ 1")
         if not (isinstance(self.exploration_offset, int) and 0 <= self.exploration_offset):
-            _fail("training", "exploration_offset", self.exploration_offset, "an integer ≥ 0")
+            reject("training", "exploration_offset", self.exploration_offset, "an integer ≥ 0")
         if not 0 < self.learning_rate <= 1:
-            _fail("training", "learning_rate", self.learning_rate, "a value in (0, 1]")
+            reject("training", "learning_rate", self.learning_rate, "a value in (0, 1]")
         for name in ("discount_activity", "discount_root", "discount_setting"):
             value = getattr(self, name)
             if not 0 <= value < 1:
-                _fail("training", name, value, "a discount in [0, 1)")
+                reject("training", name, value, "a discount in [0, 1)")
         if not 0 <= self.discount_activity_setting <= 1:
-            _fail("training", "discount_activity_setting", self.discount_activity_setting, "[0, 1]")
+            reject(
+                "training", "discount_activity_setting", self.discount_activity_setting, "[0, 1]"
+            )
         if not 0 <= self.exploration_min <= 1:
-            _fail("training", "exploration_min", self.exploration_min, "a probability in [0, 1]")
+            reject("training", "exploration_min", self.exploration_min, "a probability in [0, 1]")
         if not (isinstance(self.chunk_episodes, int) and self.chunk_episodes >= 1):
-            _fail("training", "chunk_episodes", self.chunk_episodes, "a whole number ≥ 1")
+            reject("training", "chunk_episodes", self.chunk_episodes, "a whole number ≥ 1")
 
 
 def config_from_table(cls: type, values: dict[str, Any], owner: str) -> Any:
@@ -230,10 +233,10 @@ class SimulationConfig:
 
     def __post_init__(self) -> None:
         if len(self.occupants) == 0:
-            _fail("simulation", "occupants", self.occupants, "at least one occupant")
+            reject("simulation", "occupants", self.occupants, "at least one occupant")
         names = [o.name for o in self.occupants]
         if len(set(names)) != len(names):
-            _fail("simulation", "occupants", names, "distinct occupant names")
+            reject("simulation", "occupants", names, "distinct occupant names")
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON/TOML-ready dictionary of the resolved configuration."""

@@ -56,7 +56,7 @@ from inference.filter import (
     update_belief,
 )
 from inference.novelty import TAU_TWO_OCCUPANTS, bayes_rule, jsd_rule
-from models.preferences import Preferences
+from models.preferences import REPRESENTATIONS, Preferences
 
 __all__ = [
     "EpisodeLog",
@@ -70,7 +70,6 @@ __all__ = [
 ]
 
 N_SHS_ACTIONS = len(SHS_ACTIONS)
-REPRESENTATIONS = {"12d": N_ACTIVITIES, "4d": 1}
 RULES = ("jsd", "bayes")
 
 

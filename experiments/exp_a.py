@@ -40,7 +40,7 @@ from bayes_home.config import (
     config_from_table,
 )
 from bayes_home.occupants import TrainedOccupants
-from bayes_home.poshs import REPRESENTATIONS, PoshsConfig, parameter_count, run_poshs
+from bayes_home.poshs import PoshsConfig, parameter_count, run_poshs
 from bayes_home.provenance import run_metadata, write_run_metadata
 from experiments import figures
 from experiments.common import (
@@ -67,7 +67,7 @@ from inference.estimators import moments_from_observations, moments_to_preferenc
 from inference.files import atomic_write
 from inference.filter import FilterConfig
 from inference.novelty import TAU_TWO_OCCUPANTS, bayes_rule, jsd_rule
-from models import EpisodeBatch, PreferencePrior, Preferences
+from models import REPRESENTATIONS, EpisodeBatch, PreferencePrior, Preferences
 
 __all__ = [
     "DEFAULT_CONFIG",

@@ -38,6 +38,7 @@ from numpyro.infer.util import unconstrain_fn
 
 from models import (
     N_ACTIVITIES,
+    REPRESENTATIONS,
     EpisodeBatch,
     PreferencePrior,
     Preferences,
@@ -51,7 +52,6 @@ __all__ = [
     "CI_PROB",
     "IDENTITY_VARIABLE",
     "PREFERENCE_VARIABLES",
-    "REPRESENTATIONS",
     "DiagnosticsResult",
     "NutsConfig",
     "compare_representations",
@@ -70,7 +70,6 @@ __all__ = [
     "to_datatree",
 ]
 
-REPRESENTATIONS = {"12d": N_ACTIVITIES, "4d": 1}  # preference rows: per activity, or one shared
 # [choice] sequential by default: faster than vectorized here (NUTS trees differ between chains)
 CHAIN_METHODS = ("sequential", "vectorized")
 CI_PROB = 0.94  # [choice] credible interval of summaries and plots (ArviZ's former default)

@@ -32,6 +32,7 @@ __all__ = [
     "HUMIDITY",
     "N_ACTIVITIES",
     "N_VARIABLES",
+    "REPRESENTATIONS",
     "STD_FLOOR",
     "TEMPERATURE",
     "EpisodeBatch",
@@ -54,6 +55,8 @@ TEMPERATURE = 0  # index of temperature (degC) on the last axis of preference ar
 HUMIDITY = 1  # index of relative humidity (%RH) on the last axis
 N_VARIABLES = 2  # temperature and humidity
 N_ACTIVITIES = 3  # activities per episode (SPEC section 3); "12d" = 2 params x 2 vars x 3
+# Preference rows per representation: one per activity ("12d") or one for the episode ("4d").
+REPRESENTATIONS = {"12d": N_ACTIVITIES, "4d": 1}
 STD_FLOOR = (0.5, 1.0)  # degC, %RH: humidity preferences are very narrow (SPEC section 3)
 
 

@@ -23,8 +23,7 @@ from inference import (
     moments_to_preferences,
     save_pool,
 )
-from inference.diagnostics import REPRESENTATIONS
-from models import EpisodeBatch
+from models import REPRESENTATIONS, EpisodeBatch
 
 __all__ = [
     "BAYES_THRESHOLD",
