@@ -24,7 +24,7 @@ $(STAMP): pyproject.toml constraints.txt scripts/find-python.sh
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/bayes-home reproduce exp-a --occupants 2 --seeds 3 --out runs
+	$(VENV)/bin/bayes-home reproduce exp-a --occupant-counts 2 --seeds 3 --out runs
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -12,7 +12,7 @@ from bayes_home.config import N_ACTIVITIES
 from bayes_home.home import StepRecord
 from bayes_home.occupants import TrainedOccupants, episode_metrics, make_batched_rollout
 
-__all__ = ["log_columns", "simulate", "summarise"]
+__all__ = ["log_columns", "rollout_summary", "simulate"]
 
 
 def simulate(trained: TrainedOccupants, episodes: int, seed: int) -> StepRecord:
@@ -38,7 +38,7 @@ def _moments(values: np.ndarray, mask: np.ndarray) -> tuple[float | None, float 
     return float(chosen.mean()), float(chosen.std())
 
 
-def summarise(records: StepRecord, names: tuple[str, ...]) -> dict[str, Any]:
+def rollout_summary(records: StepRecord, names: tuple[str, ...]) -> dict[str, Any]:
     """Per occupant: mean ± sd episode reward, TH-setting steps, length, preferred T and H.
 
     Preferred temperature/humidity are the mean and sd of the TH at valid steps (continue or

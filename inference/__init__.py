@@ -1,4 +1,5 @@
-"""What is derived from the models: belief filter, estimators, divergences, rules, diagnostics."""
+"""What is derived from the models: belief filter, estimators, divergences, new-occupant rules,
+episode identification, diagnostics."""
 
 from inference.divergences import (
     COMBINE_METHODS,
@@ -35,6 +36,13 @@ from inference.filter import (
     init_belief,
     update_belief,
 )
+from inference.identify import (
+    BAYES_THRESHOLD,
+    NOVELTY_RULES,
+    EpisodeIdentification,
+    fit_pool,
+    identify_episodes,
+)
 from inference.novelty import (
     KS_ALPHA_LSTM,
     KS_ALPHA_TRANSFORMER,
@@ -48,16 +56,19 @@ from inference.novelty import (
 from inference.pool import Pool, load_pool, pool_from_dict, pool_to_dict, save_pool
 
 __all__ = [
+    "BAYES_THRESHOLD",
     "COMBINE_METHODS",
     "KS_ALPHA_LSTM",
     "KS_ALPHA_TRANSFORMER",
     "DIVERGENCE_METHODS",
     "LIKELIHOODS",
     "MOVING_AVERAGE_WEIGHT",
+    "NOVELTY_RULES",
     "PSEUDO_COUNT",
     "TAU_MANY_OCCUPANTS",
     "TAU_TWO_OCCUPANTS",
     "BeliefState",
+    "EpisodeIdentification",
     "FilterConfig",
     "FilterParams",
     "MomentState",
@@ -68,7 +79,9 @@ __all__ = [
     "episode_log_evidence",
     "filter_episode",
     "filter_params",
+    "fit_pool",
     "fit_preferences",
+    "identify_episodes",
     "init_belief",
     "init_moments",
     "jsd_algorithm1",

@@ -94,11 +94,11 @@ def run_diagnose(args: argparse.Namespace) -> int:
     """``diagnose``: fit, summarise, plot and compare; print the summary."""
     log = read_step_log(args.log)
     episodes, episode_ids, labels = step_log_to_episodes(log)
-    n_occupants = args.occupants
+    n_occupants = args.occupant_count
     if n_occupants is None:
         if labels is None:
             raise ValueError(
-                f"--occupants: required, the log {args.log} has no 'occupant' column to count "
+                f"--occupant-count: required, the log {args.log} has no 'occupant' column to count "
                 "occupants from"
             )
         n_occupants = len(set(labels))
@@ -140,7 +140,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("log", metavar="LOG.csv", help="step log to diagnose")
     parser.add_argument("--out", required=True, metavar="DIR", help="folder for the outputs")
     parser.add_argument(
-        "--occupants",
+        "--occupant-count",
         type=_positive_int,
         default=None,
         metavar="N",

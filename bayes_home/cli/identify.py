@@ -2,42 +2,25 @@
 
 import argparse
 import json
-import math
-from typing import NamedTuple
 
-import jax
 import numpy as np
 
 from bayes_home.steplog import read_step_log, step_log_to_episodes
 from inference import (
+    BAYES_THRESHOLD,
     LIKELIHOODS,
+    NOVELTY_RULES,
     TAU_TWO_OCCUPANTS,
-    FilterConfig,
+    EpisodeIdentification,
     Pool,
-    bayes_rule,
-    filter_episode,
-    filter_params,
-    fit_preferences,
-    jsd_rule,
+    fit_pool,
+    identify_episodes,
     load_pool,
-    moments_to_preferences,
     save_pool,
 )
-from models import REPRESENTATIONS, EpisodeBatch
+from models import REPRESENTATIONS
 
-__all__ = [
-    "BAYES_THRESHOLD",
-    "RULES",
-    "EpisodeIdentification",
-    "add_parser",
-    "fit_pool",
-    "identify_episodes",
-    "run_fit_pool",
-    "run_identify",
-]
-
-RULES = ("bayes", "jsd")
-BAYES_THRESHOLD = 0.5  # [choice] declare "new" when P(new | episode) exceeds one half
+__all__ = ["add_parser", "run_fit_pool", "run_identify"]
 
 _POOL_HELP = """\
 The pool file is the JSON list of known occupants and their Gaussian temperature/humidity
@@ -70,67 +53,6 @@ pooled per activity (sample mean, population sd raised to a floor).
 
 Example:
   bayes-home fit-pool log.csv -o pool.json --representation 12d"""
-
-
-class EpisodeIdentification(NamedTuple):
-    """Per episode (arrays over episodes): final ``belief`` (n_episodes, n_occupants), the
-    ``identified`` occupant index (highest final belief), ``new_occupant`` and its ``score``."""
-
-    belief: np.ndarray
-    identified: np.ndarray
-    new_occupant: np.ndarray
-    score: np.ndarray
-
-
-def identify_episodes(
-    pool: Pool,
-    episodes: EpisodeBatch,
-    *,
-    rule: str = "bayes",
-    likelihood: str = "plugin",
-    tau: float = TAU_TWO_OCCUPANTS,
-    threshold: float = BAYES_THRESHOLD,
-) -> EpisodeIdentification:
-    """Filter every episode against the pool and apply the new-occupant ``rule``.
-
-    ``jsd``: the episode's running-moment preferences against the pool (paper's Algorithm 1,
-    new if the smallest divergence exceeds ``tau``); ``bayes``: ``P(new | episode)`` from
-    Bayesian model comparison, new if above ``threshold``. ``likelihood`` is the filter's.
-    """
-    if rule not in RULES:
-        raise ValueError(f"rule={rule!r}: allowed {', '.join(RULES)}")
-    if not (math.isfinite(tau) and tau > 0):
-        raise ValueError(f"tau={tau!r}: must be a finite number > 0")
-    if not 0 < threshold < 1:
-        raise ValueError(f"threshold={threshold!r}: must lie strictly between 0 and 1")
-    config = FilterConfig(likelihood=likelihood)
-    params = filter_params(pool.preferences, config)
-
-    def one_episode(activity, temperature, humidity, valid):
-        state, _ = filter_episode(params, activity, temperature, humidity, valid, config)
-        if rule == "jsd":
-            episode_preferences = moments_to_preferences(state.moments, config.std_floor)
-            decision = jsd_rule(episode_preferences, state.moments.count, pool.preferences, tau)
-        else:
-            decision = bayes_rule(
-                activity,
-                temperature,
-                humidity,
-                valid,
-                pool.preferences,
-                config=config,
-                threshold=threshold,
-            )
-        return state.log_belief, decision.is_new, decision.score
-
-    log_belief, is_new, score = jax.jit(jax.vmap(one_episode))(*episodes)
-    belief = np.exp(np.asarray(log_belief, dtype=float))
-    return EpisodeIdentification(
-        belief=belief,
-        identified=belief.argmax(axis=1),
-        new_occupant=np.asarray(is_new, dtype=bool),
-        score=np.asarray(score, dtype=float),
-    )
 
 
 def _identification_document(pool: Pool, episode_ids, result: EpisodeIdentification) -> dict:
@@ -209,18 +131,6 @@ def run_identify(args: argparse.Namespace) -> int:
     return 0
 
 
-def fit_pool(episodes: EpisodeBatch, labels: tuple[str, ...], representation: str = "12d") -> Pool:
-    """The pool of the labelled episodes' occupants (names sorted), 12d or 4d."""
-    if representation not in REPRESENTATIONS:
-        raise ValueError(f"representation={representation!r}: allowed {', '.join(REPRESENTATIONS)}")
-    names = tuple(sorted(set(labels)))
-    indices = np.array([names.index(label) for label in labels], dtype=np.int32)
-    preferences = fit_preferences(
-        episodes, indices, len(names), n_activities=REPRESENTATIONS[representation]
-    )
-    return Pool(names=names, preferences=preferences)
-
-
 def run_fit_pool(args: argparse.Namespace) -> int:
     """``fit-pool``: estimate the pool from a log labelled by occupant and write it."""
     log = read_step_log(args.log)
@@ -264,7 +174,7 @@ def add_parser(subparsers) -> None:
     )
     identify.add_argument(
         "--rule",
-        choices=RULES,
+        choices=NOVELTY_RULES,
         default="bayes",
         help="new-occupant rule: Bayesian model comparison (bayes, default) or the paper's "
         "Jensen-Shannon threshold (jsd)",

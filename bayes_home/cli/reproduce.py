@@ -50,13 +50,13 @@ Writes into OUT/{folder}/:
 _ALL_DESCRIPTION = """\
 Experiments A, B and C one after another into OUT/ (exp_a/, exp_b/, exp_c/, occupants/ shared
 by all three), then the report OUT/report.md with every table and figure beside the paper's.
---seeds and --occupants apply to every experiment; --resume skips finished cells.
+--seeds and --occupant-counts apply to every experiment; --resume skips finished cells.
 """
 
 _EXP_A_EPILOG = """\
 examples:
   bayes-home reproduce exp-a
-  bayes-home reproduce exp-a --occupants 2 3 --seeds 3 --out results
+  bayes-home reproduce exp-a --occupant-counts 2 3 --seeds 3 --out results
   bayes-home reproduce exp-a --resume          # after an interruption: skip finished cells
 """
 
@@ -64,11 +64,11 @@ examples:
 def _add_common_options(parser, default_seeds: str, episodes: str) -> None:
     """The options every experiment shares."""
     parser.add_argument(
-        "--occupants",
+        "--occupant-counts",
         type=int,
         nargs="+",
         metavar="N",
-        help="numbers of occupants to run (default: those of the config, 2 3 4 5)",
+        help="numbers of occupants N to run (default: those of the config, 2 3 4 5)",
     )
     parser.add_argument("--seeds", type=int, help=f"number of seeds (default {default_seeds})")
     parser.add_argument(
@@ -131,7 +131,7 @@ def add_parser(subparsers) -> None:
             ),  # fmt: skip
             epilog=(
                 f"examples:\n  bayes-home reproduce {name}\n"
-                f"  bayes-home reproduce {name} --occupants 2 --seeds 2 --out results\n"
+                f"  bayes-home reproduce {name} --occupant-counts 2 --seeds 2 --out results\n"
                 f"  bayes-home reproduce {name} --resume     # after an interruption"
             ),
             formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -177,7 +177,7 @@ def run_exp_a_command(args: argparse.Namespace) -> int:
     from experiments.exp_a import DEFAULT_CONFIG, load_exp_a_config, run_exp_a
 
     config = load_exp_a_config(getattr(args, "config", None) or DEFAULT_CONFIG)
-    config = _overrides(args, config.restrict(args.occupants, args.seeds))
+    config = _overrides(args, config.restrict(occupants=args.occupant_counts, seeds=args.seeds))
     run_exp_a(
         config,
         args.out,
@@ -206,7 +206,7 @@ def run_neural_command(args: argparse.Namespace) -> int:
                 f"{config_path}: neural.network = {config.network!r}, but "
                 f"reproduce {args.experiment} runs {args.network!r}"
             )
-    config = _overrides(args, config.restrict(args.occupants, args.seeds))
+    config = _overrides(args, config.restrict(occupants=args.occupant_counts, seeds=args.seeds))
     run_neural_experiment(
         config,
         args.out,

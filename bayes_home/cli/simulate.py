@@ -161,12 +161,12 @@ def run(args: argparse.Namespace) -> int:
     config = resolve_config(args)
 
     from bayes_home.provenance import run_metadata, write_run_metadata
-    from bayes_home.simulation import log_columns, simulate, summarise
+    from bayes_home.simulation import log_columns, rollout_summary, simulate
     from bayes_home.steplog import write_step_log
 
     trained = _trained(config, args.seed, args.occupants_file, quiet=False)
     records = simulate(trained, args.episodes, args.seed + 1)
-    summary = summarise(records, trained.names)
+    summary = rollout_summary(records, trained.names)
     if args.log is not None:
         write_step_log(args.log, log_columns(records, trained.names))
         metadata = run_metadata(config.to_dict(), [args.seed], ["bayes-home", *sys.argv[1:]])

@@ -17,7 +17,7 @@ from bayes_home.occupants import (
     schedule,
     train_occupants,
 )
-from bayes_home.simulation import log_columns, simulate, summarise
+from bayes_home.simulation import log_columns, rollout_summary, simulate
 
 # float32 evaluation of exp: relative 1e-6.
 SCHEDULE_RTOL = 1e-6
@@ -100,7 +100,7 @@ def test_different_seeds_give_different_occupants_and_logs(small_config, small_t
 
 def test_a_trained_occupant_behaves(paper_trained):
     records = simulate(paper_trained, 50, seed=1)
-    row = summarise(records, paper_trained.names)["occupants"]["a"]
+    row = rollout_summary(records, paper_trained.names)["occupants"]["a"]
     # SPEC §3 calibration: a little below the 294 maximum (paper 283–284; lead measured 283–288).
     assert 275 <= row["mean_reward"] <= 294
     assert row["mean_th_steps"] <= 15  # from 18 °C to its comfortable TH takes a handful of steps

@@ -1,4 +1,4 @@
-"""``simulate``, ``summarise``, ``log_columns``: shapes, vmap against a loop, hand-made records."""
+"""``simulate``, ``rollout_summary``, ``log_columns``: shapes, vmap against a loop, hand records."""
 
 import jax
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 
 from bayes_home.home import StepRecord
 from bayes_home.occupants import make_rollout
-from bayes_home.simulation import log_columns, simulate, summarise
+from bayes_home.simulation import log_columns, rollout_summary, simulate
 from bayes_home.steplog import STEP_LOG_COLUMNS
 
 EPISODES = 3
@@ -60,8 +60,8 @@ def hand_records() -> StepRecord:
     )
 
 
-def test_summarise_by_hand():
-    summary = summarise(hand_records(), ("a", "guest"))
+def test_rollout_summary_by_hand():
+    summary = rollout_summary(hand_records(), ("a", "guest"))
     assert list(summary) == ["occupants"] and list(summary["occupants"]) == ["a", "guest"]
     a, guest = summary["occupants"]["a"], summary["occupants"]["guest"]
     assert (a["mean_reward"], a["std_reward"], a["mean_th_steps"], a["mean_length"]) == (

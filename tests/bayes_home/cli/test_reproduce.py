@@ -15,7 +15,7 @@ seeds = 1
 name = "poshs"
 occupants = [2, 3]
 """
-TINY_OPTIONS = ["--occupants", "2", "--train-episodes", "20", "--test-episodes", "10"]
+TINY_OPTIONS = ["--occupant-counts", "2", "--train-episodes", "20", "--test-episodes", "10"]
 
 
 def _parse(argv):
@@ -34,7 +34,7 @@ def tiny_toml(tmp_path_factory):
 def test_defaults_write_under_runs_with_the_papers_settings():
     args = _parse(["reproduce", "exp-a"])
     assert str(args.out) == "runs" and not args.resume
-    assert args.occupants is None and args.seeds is None
+    assert args.occupant_counts is None and args.seeds is None
 
 
 def test_the_help_maps_outputs_to_the_paper(capsys):
@@ -59,7 +59,7 @@ def test_run_then_resume(tiny_toml, tmp_path, capsys):
     assert "poshs" in printed and "0.98/0.96" in printed  # the table, with the paper's cell
     assert f"wrote {tmp_path / 'exp_a'}" in printed
     summary = json.loads((tmp_path / "exp_a" / "summary.json").read_text())
-    assert list(summary["poshs"]) == ["2"]  # --occupants 2 dropped N = 3
+    assert list(summary["poshs"]) == ["2"]  # --occupant-counts 2 dropped N = 3
     record = json.loads((tmp_path / "exp_a" / "run.json").read_text())
     assert record["command"][:3] == ["bayes-home", "reproduce", "exp-a"]
     assert "--resume" not in record["command"]
@@ -74,7 +74,7 @@ def test_run_then_resume(tiny_toml, tmp_path, capsys):
 @pytest.mark.parametrize(
     ("options", "message"),
     [
-        (["--occupants", "7"], r"exp_a\.occupants = \[7\]"),
+        (["--occupant-counts", "7"], r"exp_a\.occupants = \[7\]"),
         (["--seeds", "0"], r"exp_a\.seeds = 0"),
         (["--test-episodes", "0"], r"exp_a\.test_episodes = 0"),
     ],

@@ -1,0 +1,103 @@
+"""Who was home in each recorded episode, and a pool of known occupants fitted from labels.
+
+``identify_episodes`` filters every episode against a pool and applies a new-occupant rule;
+``fit_pool`` estimates the pool of a set of labelled episodes.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import numpy as np
+
+from inference.estimators import fit_preferences, moments_to_preferences
+from inference.filter import FilterConfig, filter_episode, filter_params
+from inference.novelty import TAU_TWO_OCCUPANTS, bayes_rule, jsd_rule
+from inference.pool import Pool
+from models import REPRESENTATIONS, EpisodeBatch
+
+__all__ = [
+    "BAYES_THRESHOLD",
+    "NOVELTY_RULES",
+    "EpisodeIdentification",
+    "fit_pool",
+    "identify_episodes",
+]
+
+NOVELTY_RULES = ("bayes", "jsd")
+BAYES_THRESHOLD = 0.5  # [choice] declare "new" when P(new | episode) exceeds one half
+
+
+class EpisodeIdentification(NamedTuple):
+    """Per episode (arrays over episodes): final ``belief`` (n_episodes, n_occupants), the
+    ``identified`` occupant index (highest final belief), ``new_occupant`` and its ``score``."""
+
+    belief: np.ndarray
+    identified: np.ndarray
+    new_occupant: np.ndarray
+    score: np.ndarray
+
+
+def identify_episodes(
+    pool: Pool,
+    episodes: EpisodeBatch,
+    *,
+    rule: str = "bayes",
+    likelihood: str = "plugin",
+    tau: float = TAU_TWO_OCCUPANTS,
+    threshold: float = BAYES_THRESHOLD,
+) -> EpisodeIdentification:
+    """Filter every episode against the pool and apply the new-occupant ``rule``.
+
+    ``jsd``: the episode's running-moment preferences against the pool (paper's Algorithm 1,
+    new if the smallest divergence exceeds ``tau``); ``bayes``: ``P(new | episode)`` from
+    Bayesian model comparison, new if above ``threshold``. ``likelihood`` is the filter's.
+    """
+    if rule not in NOVELTY_RULES:
+        raise ValueError(f"rule={rule!r}: allowed {', '.join(NOVELTY_RULES)}")
+    if not (math.isfinite(tau) and tau > 0):
+        raise ValueError(f"tau={tau!r}: must be a finite number > 0")
+    if not 0 < threshold < 1:
+        raise ValueError(f"threshold={threshold!r}: must lie strictly between 0 and 1")
+    config = FilterConfig(likelihood=likelihood)
+    params = filter_params(pool.preferences, config)
+
+    def one_episode(activity, temperature, humidity, valid):
+        state, _ = filter_episode(params, activity, temperature, humidity, valid, config)
+        if rule == "jsd":
+            episode_preferences = moments_to_preferences(state.moments, config.std_floor)
+            decision = jsd_rule(episode_preferences, state.moments.count, pool.preferences, tau)
+        else:
+            decision = bayes_rule(
+                activity,
+                temperature,
+                humidity,
+                valid,
+                pool.preferences,
+                config=config,
+                threshold=threshold,
+            )
+        return state.log_belief, decision.is_new, decision.score
+
+    log_belief, is_new, score = jax.jit(jax.vmap(one_episode))(*episodes)
+    belief = np.exp(np.asarray(log_belief, dtype=float))
+    return EpisodeIdentification(
+        belief=belief,
+        identified=belief.argmax(axis=1),
+        new_occupant=np.asarray(is_new, dtype=bool),
+        score=np.asarray(score, dtype=float),
+    )
+
+
+def fit_pool(episodes: EpisodeBatch, labels: tuple[str, ...], representation: str = "12d") -> Pool:
+    """The pool of the labelled episodes' occupants (names sorted), 12d or 4d."""
+    if representation not in REPRESENTATIONS:
+        raise ValueError(f"representation={representation!r}: allowed {', '.join(REPRESENTATIONS)}")
+    names = tuple(sorted(set(labels)))
+    indices = np.array([names.index(label) for label in labels], dtype=np.int32)
+    preferences = fit_preferences(
+        episodes, indices, len(names), n_activities=REPRESENTATIONS[representation]
+    )
+    return Pool(names=names, preferences=preferences)
