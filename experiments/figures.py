@@ -15,10 +15,12 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from experiments.intervals import interval_row
 from experiments.metrics import RocCurve, interval_over_seeds
 from inference.files import atomic_write
 
 __all__ = [
+    "SHS_LABELS",
     "SMOOTHING_EPISODES",
     "belief_figure",
     "grouped_bars_figure",
@@ -26,11 +28,19 @@ __all__ = [
     "roc_figure",
     "save_figure",
     "smooth",
+    "th_steps_figure",
     "training_accuracy_figure",
 ]
 
 SMOOTHING_EPISODES = 10  # [choice] window of the running mean of per-episode 0/1 accuracy
 _DPI = 120
+# How each SHS (a summary key) is named in legends and tables, in the order they are drawn.
+SHS_LABELS = {
+    "without_shs": "without SHS",
+    "poshs": "POSHS",
+    "lstm": "LSTM",
+    "transformer": "Transformer",
+}
 
 
 def smooth(values: np.ndarray, window: int = SMOOTHING_EPISODES) -> np.ndarray:
@@ -159,6 +169,29 @@ def grouped_bars_figure(
     axes.grid(alpha=0.3, axis="y")
     figure.legend(loc="outside lower center", ncols=max(len(bars), 1))
     return figure
+
+
+def th_steps_figure(steps: Mapping[str, Mapping[str, Mapping | None]]) -> Figure | None:
+    """Fig. 4: TH-setting steps per test episode, one group per N, one bar per SHS.
+
+    ``steps[N][shs]`` is a summary interval (``{"mean", "ci95"}``) or None; an N without any
+    value and an SHS without any value are left out; None when nothing is left.
+    """
+    groups = [n for n in steps if any(value is not None for value in steps[n].values())]
+    present = [s for s in SHS_LABELS if any(steps[n].get(s) is not None for n in groups)]
+    if not present:
+        return None
+    bars = {
+        SHS_LABELS[shs]: np.array([interval_row(steps[n].get(shs)) for n in groups])
+        for shs in present
+    }
+    return grouped_bars_figure(
+        [f"N = {n}" for n in groups],
+        bars,
+        xlabel="occupants in the home",
+        ylabel="TH-setting steps per test episode",
+        title="Fig. 4: mean over seeds, error bars: 95% interval",
+    )
 
 
 def loss_figure(curves: Mapping[str, np.ndarray], title: str = "", window: int = 5) -> Figure:

@@ -10,16 +10,17 @@ import pytest
 
 from bayes_home.config import OccupantSpec, SimulationConfig, TrainingConfig
 from bayes_home.occupants import train_occupants
-from experiments.common import first_occupants, load_unit, save_unit
 from experiments.exp_a import (
     DEFAULT_CONFIG,
-    PAPER_TABLE1_POSHS,
+    Cell,
     ExpAConfig,
-    Unit,
     Variant,
     load_exp_a_config,
     run_exp_a,
 )
+from experiments.paper import PAPER_TABLE1
+from experiments.poshs_cell import PoshsUnitResult
+from experiments.runner import first_occupants, load_unit, save_unit
 
 CHANCE_TWO_OCCUPANTS = 0.5
 
@@ -27,7 +28,7 @@ CHANCE_TWO_OCCUPANTS = 0.5
 def test_the_packaged_toml_is_the_papers_protocol():
     config = load_exp_a_config(DEFAULT_CONFIG)
     assert config == ExpAConfig()
-    assert [u.name for u in config.units()] == [
+    assert [cell.name for cell in config.cells()] == [
         "poshs_n2",
         "poshs_n3",
         "poshs_n4",
@@ -42,23 +43,25 @@ def test_the_packaged_toml_is_the_papers_protocol():
 
 def test_each_cell_gets_its_threshold_and_representation():
     config = ExpAConfig(tau_two_occupants=0.13, tau_many_occupants=0.20)  # the paper's pair
-    two, five = Unit(config.variants[0], 2), Unit(config.variants[0], 5)
+    two, five = Cell(config.variants[0], 2), Cell(config.variants[0], 5)
     assert two.poshs_config(config).tau == 0.13 and five.poshs_config(config).tau == 0.20
     default = ExpAConfig()  # the project's choice: 0.13 for every N (configs/exp_a.toml)
-    assert Unit(default.variants[0], 5).poshs_config(default).tau == 0.13
-    four_d = Unit(config.variants[2], 2).poshs_config(config)
+    assert Cell(default.variants[0], 5).poshs_config(default).tau == 0.13
+    four_d = Cell(config.variants[2], 2).poshs_config(config)
     assert four_d.representation == "4d" and four_d.tau == 0.13
 
 
 def test_restrict_keeps_the_asked_numbers_of_occupants():
     config = ExpAConfig().restrict([2], seeds=3)
     assert config.seeds == 3
-    assert {u.n_occupants for u in config.units()} == {2}
-    assert len(config.units()) == 4
-    only_five = ExpAConfig().restrict([5])
-    assert [u.name for u in only_five.units()] == ["poshs_n5"]
-    with pytest.raises(ValueError, match=r"exp_a\.occupants = \[7\].*some of \[2, 3, 4, 5\]"):
+    assert {cell.n_occupants for cell in config.cells()} == {2}
+    assert len(config.cells()) == 4
+    only_five = ExpAConfig().restrict(occupant_counts=[5])
+    assert [cell.name for cell in only_five.cells()] == ["poshs_n5"]
+    with pytest.raises(ValueError, match=r"exp_a\.occupant_counts = \[7\].*some of \[2, 3, 4, 5\]"):
         ExpAConfig().restrict([7])
+    with pytest.raises(ValueError, match=r"occupant_counts = \[2, 7\]"):
+        ExpAConfig().restrict([2, 7])  # a count no variant runs is a mistake, not ignored
 
 
 @pytest.mark.parametrize(
@@ -67,7 +70,7 @@ def test_restrict_keeps_the_asked_numbers_of_occupants():
         ({"seeds": 0}, r"exp_a\.seeds = 0 .* whole number ≥ 1"),
         ({"tau_many_occupants": -1.0}, r"exp_a\.tau_many_occupants = -1\.0"),
         ({"letters": ("a", "z")}, "unknown occupant 'z'"),
-        ({"variants": (Variant(occupants=(6,)),)}, r"occupants = \(6,\).* in 1\.\.5"),
+        ({"variants": (Variant(occupant_counts=(6,)),)}, r"occupant_counts = \(6,\).* in 1\.\.5"),
         ({"variants": (Variant(), Variant())}, "distinct variant names"),
     ],
 )
@@ -88,11 +91,11 @@ def test_toml_rejects_unknown_keys(tmp_path):
     path.write_text("seeds = 2\n[poshs]\ncapacty = 8\n")
     with pytest.raises(ValueError, match=r"poshs: unknown key\(s\) \['capacty'\]"):
         load_exp_a_config(path)
-    path.write_text("seeds = 2\n[[variants]]\nname = 'poshs'\noccupants = [2]\n")
-    assert load_exp_a_config(path).variants == (Variant(occupants=(2,)),)
+    path.write_text("seeds = 2\n[[variants]]\nname = 'poshs'\noccupant_counts = [2]\n")
+    assert load_exp_a_config(path).variants == (Variant(occupant_counts=(2,)),)
 
 
-def test_thefirst_occupants_of_a_larger_set_are_those_trained_alone():
+def test_the_first_occupants_of_a_larger_set_are_those_trained_alone():
     training = TrainingConfig(episodes=25, chunk_episodes=25)
     specs = tuple(OccupantSpec.paper(letter) for letter in "abc")
     three = train_occupants(4, SimulationConfig(occupants=specs, training=training))
@@ -168,7 +171,7 @@ def test_the_table_puts_paper_and_oracle_beside_ours(tiny_run):
         ("poshs_d050", "2"),
     ]
     main, wide = mean_rows
-    assert (float(main["paper_accuracy"]), float(main["paper_f1"])) == PAPER_TABLE1_POSHS[2]
+    assert (float(main["paper_accuracy"]), float(main["paper_f1"])) == PAPER_TABLE1["poshs"][2]
     assert wide["paper_accuracy"] == ""  # the paper reports no d_0.50 table
     expected = summary["oracle"]["2"]["mean_accuracy"]["mean"]
     assert float(main["oracle_accuracy"]) == pytest.approx(expected, rel=1e-12)
@@ -191,17 +194,15 @@ def test_an_interrupted_run_resumed_gives_the_same_summary(tiny_config, tiny_run
 
 def test_a_unit_made_with_other_settings_is_not_reused(tiny_config, tiny_run, tmp_path):
     folder, _, _ = tiny_run
-    unit = tiny_config.units()[0]
+    unit = tiny_config.cells()[0].unit(tiny_config)
     with np.load(folder / "units" / f"{unit.name}.npz") as data:
-        from experiments.exp_a import UnitResult
-
-        result = UnitResult(**{name: data[name] for name in UnitResult._fields})
+        result = PoshsUnitResult(**{name: data[name] for name in PoshsUnitResult._fields})
     path = tmp_path / "unit.npz"
-    save_unit(path, unit.record(tiny_config), result)
-    assert load_unit(path, unit.record(tiny_config), UnitResult) is not None
-    other = dataclasses.replace(tiny_config, train_episodes=21)
-    assert load_unit(path, unit.record(other), UnitResult) is None
-    assert load_unit(tmp_path / "missing.npz", unit.record(tiny_config), UnitResult) is None
+    save_unit(path, unit.record, result)
+    assert load_unit(path, unit.record, PoshsUnitResult) is not None
+    other = tiny_config.cells()[0].unit(dataclasses.replace(tiny_config, train_episodes=21))
+    assert load_unit(path, other.record, PoshsUnitResult) is None
+    assert load_unit(tmp_path / "missing.npz", unit.record, PoshsUnitResult) is None
 
 
 def test_unknown_unit_names_are_rejected(tiny_config, tmp_path):

@@ -10,13 +10,13 @@ from bayes_home.baselines.controller import NeuralShsConfig
 from bayes_home.cli import main
 from experiments.exp_bc import (
     DEFAULT_CONFIGS,
-    PAPER_TABLE1,
-    PAPER_TABLE2,
     NeuralExperimentConfig,
     default_config,
     load_neural_experiment_config,
     run_neural_experiment,
+    units,
 )
+from experiments.paper import PAPER_TABLE1, PAPER_TABLE2
 
 TINY_TRAIN_EPISODES = 8  # network training episodes: enough to exercise learning and the pool
 TINY_TEST_EPISODES = 10  # per occupant; with 20 POSHS episodes the POSHS compile is Exp A's tiny
@@ -29,7 +29,7 @@ def tiny_bc_config() -> NeuralExperimentConfig:
         train_episodes=TINY_TRAIN_EPISODES,
         test_episodes=TINY_TEST_EPISODES,
         poshs_train_episodes=20,
-        occupants=(2,),
+        occupant_counts=(2,),
         neural=NeuralShsConfig(network="lstm"),
     )
 
@@ -48,7 +48,7 @@ def test_the_packaged_tomls_are_the_papers_protocol():
         config = default_config(network)
         assert config.network == network and config.folder == letter_folder
         assert (config.train_episodes, config.test_episodes) == (175, 50)  # SPEC §7
-        assert config.occupants == (2, 3, 4, 5)
+        assert config.occupant_counts == (2, 3, 4, 5)
         assert config.neural.q_learning.learning_rate == 0.0013  # SPEC §7
         assert config.neural.q_learning.target_sync_period == 7  # SPEC §7
         assert config.neural.significance == {"lstm": 0.18, "transformer": 0.11}[network]
@@ -60,8 +60,9 @@ def test_the_packaged_tomls_are_the_papers_protocol():
     ("change", "message"),
     [
         ({"seeds": 0}, r"experiment\.seeds = 0 .* whole number ≥ 1"),
-        ({"occupants": (2, 2)}, r"experiment\.occupants = \(2, 2\).* distinct"),
-        ({"occupants": (9,)}, r"experiment\.occupants = \(9,\).* in 1\.\.5"),
+        ({"occupant_counts": (2, 2)}, r"experiment\.occupant_counts = \(2, 2\).* distinct"),
+        ({"occupant_counts": (9,)}, r"experiment\.occupant_counts = \(9,\).* in 1\.\.5"),
+        ({"letters": ("a", "z")}, "unknown occupant 'z'"),
         ({"tau": 0.0}, r"experiment\.tau = 0\.0"),
         ({"workers": 0}, r"experiment\.workers = 0"),
     ],
@@ -72,14 +73,18 @@ def test_invalid_settings_name_the_field(change, message):
 
 
 def test_restrict_and_unknown_keys(tmp_path):
-    config = NeuralExperimentConfig().restrict([2, 4], seeds=2)
-    assert config.occupants == (2, 4) and config.seeds == 2
-    assert [unit.name(config) for unit in config.units()][:3] == [
+    config = NeuralExperimentConfig().restrict(occupant_counts=[2, 4], seeds=2)
+    assert config.occupant_counts == (2, 4) and config.seeds == 2
+    # the slowest units first, so that two workers finish together
+    assert [unit.name for unit in units(config)] == [
+        "lstm_n4",
+        "lstm_n2",
+        "without_shs_n4",
+        "poshs_n4",
         "without_shs_n2",
         "poshs_n2",
-        "lstm_n2",
     ]
-    with pytest.raises(ValueError, match=r"experiment\.occupants = \[7\].*some of"):
+    with pytest.raises(ValueError, match=r"experiment\.occupant_counts = \[7\].*some of"):
         NeuralExperimentConfig().restrict([7])
     path = tmp_path / "bad.toml"
     path.write_text("seeds = 2\n[neural]\nnetwrk = 'lstm'\n")

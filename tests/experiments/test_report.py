@@ -12,12 +12,8 @@ import numpy as np
 import pytest
 
 from experiments.figures import grouped_bars_figure
-from experiments.report import (
-    REPORT_NAME,
-    TH_STEPS_FIGURE,
-    format_interval,
-    write_report,
-)
+from experiments.intervals import format_interval
+from experiments.report import REPORT_NAME, TH_STEPS_FIGURE, write_report
 
 OCCUPANTS = (2, 3, 4, 5)
 INTERVAL_TEXT = "mean over seeds with a 95% Student-t interval, mean ± t(n−1) · s / √n"

@@ -1,0 +1,199 @@
+"""Experiments B and C's outputs from their units: ``summary.json``, ``table1_<network>.csv``,
+``table2_rewards.csv``, the printed tables, Fig. 4 (TH-setting steps) and Fig. 5 (loss)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import jax
+import numpy as np
+
+from bayes_home.baselines.controller import build_network
+from bayes_home.baselines.networks import parameter_count
+from bayes_home.poshs import parameter_count as poshs_parameter_count
+from experiments import figures
+from experiments.intervals import (
+    INTERVAL_TEXT,
+    MISSING,
+    curve_summary,
+    format_interval,
+    interval_summary,
+)
+from experiments.paper import PAPER_PARAMETERS, PAPER_TABLE1, PAPER_TABLE2, table1_cells
+from experiments.scores import at_test, shs_identification_cell
+
+if TYPE_CHECKING:
+    from experiments.exp_bc import NeuralExperimentConfig
+
+__all__ = ["format_tables", "neural_experiment_summary", "tables", "write_figures"]
+
+NETWORKS_OF_THE_PAPER = ("lstm", "transformer")  # the Table 1 columns each summary carries
+PARAMETER_KEY = 0  # initialises the network whose parameters are counted (any key would do)
+
+
+def _result(config: NeuralExperimentConfig, results: Mapping[str, Any], kind: str, n: int):
+    return results.get(config.unit_name(kind, n))
+
+
+def _test_means(
+    config: NeuralExperimentConfig, results: Mapping[str, Any], n: int, field_name: str
+) -> dict[str, np.ndarray]:
+    """Per-seed test means of ``field_name`` for every SHS (and without one) with N occupants."""
+    values = {}
+    alone = _result(config, results, "without_shs", n)
+    if alone is not None:
+        values["without_shs"] = getattr(alone, field_name).reshape(config.seeds, -1).mean(1)
+    for kind, key in (("poshs", "poshs"), ("network", config.network)):
+        result = _result(config, results, kind, n)
+        if result is not None:
+            values[key] = at_test(getattr(result, field_name), result.phase).mean(1)
+    return values
+
+
+def _summary_of_n(config, results, n: int, summary: dict[str, Any]) -> None:
+    """Add the cells of N occupants to ``summary``."""
+    key, letters = str(n), config.letters[:n]
+    for kind, name in (("network", config.network), ("poshs", "poshs")):
+        result = _result(config, results, kind, n)
+        if result is not None:
+            summary.setdefault(name, {})[key] = shs_identification_cell(result, letters)
+    for block, field_name in (("rewards", "occupant_reward"), ("th_steps", "th_steps")):
+        values = _test_means(config, results, n, field_name)
+        if values:
+            summary.setdefault(block, {})[key] = {
+                shs: interval_summary(v) for shs, v in values.items()
+            }
+    network = _result(config, results, "network", n)
+    if network is not None:
+        training = network.phase[0] == 0
+        summary.setdefault("loss", {})[key] = curve_summary(network.loss[:, training])
+        summary.setdefault("shs_moves_at_test", {})[key] = interval_summary(
+            at_test(network.shs_moves, network.phase).mean(1)
+        )
+
+
+def neural_experiment_summary(
+    config: NeuralExperimentConfig, results: Mapping[str, Any]
+) -> dict[str, Any]:
+    """Experiment B's or C's ``summary.json`` from the finished units (missing ones left out)."""
+    network = config.network
+    summary: dict[str, Any] = {"interval": INTERVAL_TEXT, "seeds": config.seed_list}
+    summary["network"] = network
+    for n in config.occupant_counts:
+        _summary_of_n(config, results, n, summary)
+    model = build_network(config.neural, jax.random.key(PARAMETER_KEY))
+    summary["parameters"] = {
+        network: parameter_count(model),
+        "poshs_5_occupants": poshs_parameter_count(5, config.home),
+    }
+    summary["paper"] = {
+        "table1": {name: table1_cells(name) for name in NETWORKS_OF_THE_PAPER},
+        "table2": {str(n): row for n, row in PAPER_TABLE2.items()},
+        "parameters": PAPER_PARAMETERS,
+    }
+    return summary
+
+
+def _interval_columns(name: str, value: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``name``, ``name_ci95_low``, ``name_ci95_high`` of an interval (None where missing)."""
+    low, high = (None, None) if value is None else value["ci95"]
+    return {
+        name: None if value is None else value["mean"],
+        f"{name}_ci95_low": low,
+        f"{name}_ci95_high": high,
+    }
+
+
+def _table1_rows(config: NeuralExperimentConfig, summary: Mapping[str, Any]) -> list[dict]:
+    """Rows of ``table1_<network>.csv``: per N, each occupant's and the mean accuracy and F1."""
+    rows = []
+    for n in config.occupant_counts:
+        cell = summary.get(config.network, {}).get(str(n))
+        if cell is None:
+            continue
+        paper_accuracy, paper_f1 = PAPER_TABLE1[config.network].get(n, (None, None))
+        entries = [("mean", cell["mean_accuracy"], cell["mean_f1"])] + [
+            (letter, s["accuracy"], s["f1"]) for letter, s in cell["per_occupant"].items()
+        ]
+        for occupant, accuracy, f1 in entries:
+            rows.append({
+                "occupants": n,
+                "occupant": occupant,
+                **_interval_columns("accuracy", accuracy),
+                **_interval_columns("f1", f1),
+                "paper_accuracy": paper_accuracy if occupant == "mean" else None,
+                "paper_f1": paper_f1 if occupant == "mean" else None,
+                "seeds": config.seeds,
+            })  # fmt: skip
+    return rows
+
+
+def _reward_rows(config: NeuralExperimentConfig, summary: Mapping[str, Any]) -> list[dict]:
+    """Rows of ``table2_rewards.csv``: per N and SHS, reward and TH-setting steps."""
+    rows = []
+    for n in config.occupant_counts:
+        for shs, value in summary.get("rewards", {}).get(str(n), {}).items():
+            rows.append({
+                "occupants": n,
+                "shs": shs,
+                **_interval_columns("reward", value),
+                "paper_reward": PAPER_TABLE2.get(n, {}).get(shs),
+                **_interval_columns("th_steps", summary["th_steps"][str(n)].get(shs)),
+                "seeds": config.seeds,
+            })  # fmt: skip
+    return rows
+
+
+def tables(config: NeuralExperimentConfig, summary: Mapping[str, Any]) -> dict[str, list[dict]]:
+    """The CSV tables by file name."""
+    return {
+        f"table1_{config.network}.csv": _table1_rows(config, summary),
+        "table2_rewards.csv": _reward_rows(config, summary),
+    }
+
+
+def format_tables(config: NeuralExperimentConfig, summary: Mapping[str, Any]) -> str:
+    """Table 1 (the network) and Table 2 (rewards) as text, ours beside the paper's."""
+    network = config.network
+    lines = [f"{network}: N  accuracy (95% CI)   F1 (95% CI)          paper acc/F1"]
+    for n in config.occupant_counts:
+        cell = summary.get(network, {}).get(str(n))
+        if cell is not None:
+            paper = "/".join(f"{v:.2f}" for v in PAPER_TABLE1[network].get(n, ()))
+            lines.append(
+                f"{'':<{len(network) + 2}}{n}  {format_interval(cell['mean_accuracy'], 2):<20}"
+                f"{format_interval(cell['mean_f1'], 2):<21}{paper}"
+            )
+    lines.append("occupant reward: N  SHS          mean (95% CI)            paper")
+    for n in config.occupant_counts:
+        for shs, value in summary.get("rewards", {}).get(str(n), {}).items():
+            paper = PAPER_TABLE2.get(n, {}).get(shs, MISSING)
+            lines.append(f"{'':<17}{n}  {shs:<13}{format_interval(value, 1):<25}{paper}")
+    return "\n".join(lines)
+
+
+def write_figures(
+    config: NeuralExperimentConfig,
+    summary: Mapping[str, Any],
+    results: Mapping[str, Any],
+    folder: Path,
+) -> list[Path]:
+    """Fig. 4 (TH-setting steps per SHS) and Fig. 5 (the network's training loss)."""
+    written = []
+    figure = figures.th_steps_figure(summary.get("th_steps", {}))
+    if figure is not None:
+        path = folder / "fig4_th_steps.png"
+        figures.save_figure(figure, path)
+        written.append(path)
+    curves = {}
+    for n in config.occupant_counts:
+        result = _result(config, results, "network", n)
+        if result is not None:
+            curves[f"N = {n}"] = result.loss[:, result.phase[0] == 0]
+    if curves:
+        path = folder / "fig5_loss.png"
+        figures.save_figure(figures.loss_figure(curves, f"{config.network} training loss"), path)
+        written.append(path)
+    return written

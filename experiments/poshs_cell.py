@@ -1,0 +1,197 @@
+"""The POSHS cell of Experiments A, B and C: the POSHS with N occupants on every seed, scored.
+
+For every seed the POSHS trains on ``train_episodes`` episodes (a random occupant each, SHS in
+shadow mode) and is tested on ``test_episodes`` per occupant (SHS applied), all seeds at once
+(``vmap``). Each seed's log is then scored: pool entries mapped to occupants, predictions,
+the belief in the true occupant per step, the Bayes-optimal oracle on the same test episodes
+(``experiments.oracle``) and the new-occupant scores of the ROC.
+
+The ROC asks whether a rule tells a known occupant from a new one. *Known*: each test episode's
+scores against the pool, which the POSHS logged (the pool is frozen at test, ``learn_at_test``
+False, so this is the final pool). *New*: the same episode scored against the final pool with
+the true occupant's entries removed (including entries its test episodes created, so that
+every episode votes), computed here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bayes_home.occupants import TrainedOccupants
+from bayes_home.poshs import PoshsConfig, run_poshs
+from experiments.metrics import map_entries_to_occupants
+from experiments.oracle import oracle_identify, oracle_preferences
+from experiments.runner import ExperimentSettings, Unit, run_shs_on_seeds, unit_record
+from experiments.scores import at_test, identification_fields
+from inference.estimators import moments_from_observations, moments_to_preferences
+from inference.novelty import bayes_rule, jsd_rule
+from models import EpisodeBatch, Preferences
+
+__all__ = ["PoshsUnitResult", "poshs_unit", "run_poshs_cell"]
+
+
+class PoshsUnitResult(NamedTuple):
+    """Raw results of a POSHS cell; leading axis = seed, then episode (training, then test)."""
+
+    occupant: np.ndarray  # (seeds, E) true occupant
+    phase: np.ndarray  # (seeds, E) 0 = training, 1 = test
+    identified: np.ndarray  # (seeds, E) pool entry, −1 if declared new
+    predicted: np.ndarray  # (seeds, E) occupant through the mapping, −1 = wrong in no class
+    entry_to_occupant: np.ndarray  # (seeds, capacity) −1 for an entry no training episode matched
+    pool_size: np.ndarray  # (seeds,) entries in the final pool
+    belief_true: np.ndarray  # (seeds, S) mean over test episodes of the belief in the true one
+    oracle_predicted: np.ndarray  # (seeds, test E)
+    oracle_belief_true: np.ndarray  # (seeds, S)
+    jsd_known: np.ndarray  # (seeds, test E) smallest JSD, true occupant's entries in the pool
+    jsd_new: np.ndarray  # (seeds, test E) … with them removed
+    bayes_known: np.ndarray  # (seeds, test E) P(new | episode), true occupant known
+    bayes_new: np.ndarray  # (seeds, test E) … with its entries removed
+    occupant_reward: np.ndarray  # (seeds, E) occupant's episode reward
+    th_steps: np.ndarray  # (seeds, E) occupant's TH-setting steps
+
+
+def _novelty_scores(pool, poshs: PoshsConfig, episode, active):
+    """(JSD score, Bayes score) of one episode against the pool slots in ``active``."""
+    activity, temperature, humidity, valid = episode
+    moments = moments_from_observations(activity, temperature, humidity, valid, poshs.n_activities)
+    episode_preferences = moments_to_preferences(moments, poshs.filter.std_floor)
+    known = Preferences(pool.mean, pool.std)
+    jsd = jsd_rule(
+        episode_preferences,
+        moments.count,
+        known,
+        poshs.tau,
+        active=active,
+        combine=poshs.combine,
+        amplification=poshs.amplification,
+    )
+    bayes = bayes_rule(
+        activity,
+        temperature,
+        humidity,
+        valid,
+        known,
+        config=poshs.filter,
+        concentration=poshs.concentration,
+        counts_per_occupant=pool.seen,
+        active=active,
+    )
+    return jsd.score, bayes.score
+
+
+@functools.partial(jax.jit, static_argnames="poshs")
+def _new_occupant_scores(pool, poshs: PoshsConfig, episodes, occupant, entry_to_occupant):
+    """Scores of test episodes against the final pool without the true occupant's entries
+    (``entry_to_occupant == occupant``)."""
+
+    def one(episode, true):
+        return _novelty_scores(pool, poshs, episode, pool.active & (entry_to_occupant != true))
+
+    return jax.vmap(one)(episodes, occupant)
+
+
+def _oracle(log, test: np.ndarray, n_occupants: int, poshs: PoshsConfig):
+    """The oracle's predictions and mean belief in the true occupant on one seed's test."""
+    true_test = log.occupant[test]
+    episodes = EpisodeBatch(
+        activity=log.activity[test],
+        temperature=log.temperature[test],
+        humidity=log.humidity[test],
+        mask=log.valid[test],
+    )
+    preferences = oracle_preferences(episodes, true_test, n_occupants, config=poshs.filter)
+    predicted, beliefs = oracle_identify(preferences, episodes, poshs.filter)
+    belief_true = np.take_along_axis(beliefs, true_test[:, None, None], axis=-1)[..., 0]
+    return predicted, belief_true.mean(0), episodes
+
+
+def _score_seed(log, pool, mapping, n_occupants: int, poshs: PoshsConfig) -> dict[str, Any]:
+    """Belief curve, oracle and ROC scores of one seed's run (``log``: NumPy arrays)."""
+    test = log.phase == 1
+    true_test = log.occupant[test]
+    belief_true = (log.belief[test] * (mapping[None, :] == true_test[:, None])[:, None, :]).sum(-1)
+    oracle_predicted, oracle_belief_true, episodes = _oracle(log, test, n_occupants, poshs)
+    capacity = pool.active.shape[0]
+    owners = map_entries_to_occupants(log.updated_entry, log.occupant, capacity, n_occupants)
+    jsd_new, bayes_new = _new_occupant_scores(
+        pool, poshs, tuple(episodes), jnp.asarray(true_test), jnp.asarray(owners)
+    )
+    return {
+        "pool_size": np.asarray(pool.active).sum(),
+        "belief_true": belief_true.mean(0),
+        "oracle_predicted": oracle_predicted,
+        "oracle_belief_true": oracle_belief_true,
+        "jsd_new": np.asarray(jsd_new),
+        "bayes_new": np.asarray(bayes_new),
+    }
+
+
+def run_poshs_cell(
+    settings: ExperimentSettings,
+    poshs: PoshsConfig,
+    train_episodes: int,
+    test_episodes: int,
+    occupants: Sequence[TrainedOccupants],
+) -> PoshsUnitResult:
+    """The POSHS on every seed at once (``occupants``: the N frozen occupants of each seed)."""
+    n = len(occupants[0].config.occupants)
+    result = run_shs_on_seeds(
+        run_poshs, "poshs", settings, poshs, train_episodes, test_episodes, occupants
+    )
+    log = jax.tree.map(np.asarray, result.log)
+    identification = identification_fields(log, poshs.capacity, n)
+    per_seed = [
+        _score_seed(
+            jax.tree.map(lambda a, s=s: a[s], log),
+            jax.tree.map(lambda a, s=s: a[s], result.pool),
+            identification["entry_to_occupant"][s],
+            n,
+            poshs,
+        )
+        for s in range(len(occupants))
+    ]
+    scored = {name: np.stack([seed[name] for seed in per_seed]) for name in per_seed[0]}
+    return PoshsUnitResult(
+        **identification,
+        jsd_known=at_test(log.jsd_score, log.phase),
+        bayes_known=at_test(log.bayes_score, log.phase),
+        occupant_reward=log.occupant_reward,
+        th_steps=log.th_steps,
+        **scored,
+    )
+
+
+def poshs_unit(
+    name: str,
+    settings: ExperimentSettings,
+    band: float,
+    n_occupants: int,
+    poshs: PoshsConfig,
+    train_episodes: int,
+    test_episodes: int,
+) -> Unit:
+    """The runner's unit of a POSHS cell with ``n_occupants`` of comfort band ``band``."""
+    record = unit_record(
+        settings,
+        band,
+        n_occupants,
+        controller="poshs",
+        train_episodes=train_episodes,
+        test_episodes=test_episodes,
+        poshs=dataclasses.asdict(poshs),
+    )
+    return Unit(
+        name=name,
+        band=band,
+        n_occupants=n_occupants,
+        record=record,
+        result_type=PoshsUnitResult,
+        run=functools.partial(run_poshs_cell, settings, poshs, train_episodes, test_episodes),
+    )

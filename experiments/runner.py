@@ -1,0 +1,363 @@
+"""One experiment runner: units, resuming, progress, atomic saves, worker threads, occupants.
+
+An experiment declares its cells as ``Unit``\\ s (a name, the occupants it needs, the record of
+every setting its results depend on, and how to run it on all seeds at once) and how its
+summary, tables, figures and printed table are made from the finished units: an
+``Experiment``. ``run_experiment`` does the rest, the same way for Experiments A, B and C:
+
+- **Occupants** are trained once per (comfort band, seed), as many as the largest pending cell
+  of that band needs, and kept in ``OUT/occupants/``: ``reproduce all`` trains them once for the
+  three experiments, and a cached file is used only if it was trained with exactly the
+  requested configuration. A cell with N occupants gets the first N of them (each occupant
+  learns alone from its own key, so these are exactly the N trained on their own).
+- **Units** are saved atomically to ``OUT/<experiment>/units/<name>.npz`` with their record as
+  they finish. ``resume`` reuses a saved unit whose record matches (any other is recomputed);
+  running only some units reuses the saved ones of the others for the summary.
+- Pending units run one after the other in the declared order, or ``workers`` at a time in
+  threads (JAX releases the interpreter while it computes).
+- The outputs: ``summary.json``, the CSV tables, the figures and ``run.json`` (resolved config,
+  seeds, package versions, git revision), every file written atomically.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import functools
+import io
+import json
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple, Protocol
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bayes_home.config import HomeConfig, OccupantSpec, SimulationConfig, TrainingConfig
+from bayes_home.occupants import (
+    TrainedOccupants,
+    load_occupants,
+    save_occupants,
+    train_occupants,
+)
+from bayes_home.provenance import run_metadata, write_run_metadata
+from experiments.seeds import stream_keys, stream_seed
+from inference.files import atomic_write
+
+__all__ = [
+    "OCCUPANT_CACHE",
+    "UNIT_FOLDER",
+    "Experiment",
+    "ExperimentSettings",
+    "Unit",
+    "csv_bytes",
+    "first_occupants",
+    "load_unit",
+    "run_experiment",
+    "run_shs_on_seeds",
+    "run_units",
+    "save_unit",
+    "stacked_home_params",
+    "trained_occupants",
+    "unit_record",
+]
+
+OCCUPANT_CACHE = "occupants"  # folder under OUT holding trained occupants per (band, seed)
+UNIT_FOLDER = "units"  # folder under OUT/<experiment> holding one file per finished unit
+
+
+class ExperimentSettings(Protocol):
+    """What the runner needs from an experiment's config."""
+
+    seeds: int
+    letters: tuple[str, ...]
+    home: HomeConfig
+    occupant_training: TrainingConfig
+
+    @property
+    def seed_list(self) -> list[int]: ...
+
+
+@dataclass(frozen=True, eq=False)
+class Unit:
+    """One cell of an experiment with all its seeds.
+
+    ``run(occupants)`` gets one ``TrainedOccupants`` of exactly ``n_occupants`` per seed (comfort
+    band ``band``) and returns a NamedTuple of arrays (leading axis: seed) of type
+    ``result_type``. ``record`` holds every setting the result depends on: a saved unit is
+    reused only if its record is equal.
+    """
+
+    name: str
+    band: float
+    n_occupants: int
+    record: Mapping[str, Any]
+    result_type: type
+    run: Callable[[Sequence[TrainedOccupants]], Any]
+
+
+class Experiment(NamedTuple):
+    """An experiment as its runner sees it: where it writes, its units, and its outputs."""
+
+    folder: str  # under OUT: "exp_a", "exp_b", "exp_c"
+    units: Sequence[Unit]  # every cell, in the order they run
+    summary: Callable[[Mapping[str, Any]], dict[str, Any]]  # finished units → summary.json
+    tables: Callable[[dict[str, Any]], dict[str, list[dict[str, Any]]]]  # → {CSV name: rows}
+    # (summary, finished units, folder) → the figure files written
+    figures: Callable[[dict[str, Any], Mapping[str, Any], Path], list[Path]]
+    text: Callable[[dict[str, Any]], str]  # summary → the table printed at the end
+
+
+# -- occupants -------------------------------------------------------------------------------
+
+
+def trained_occupants(
+    settings: ExperimentSettings, band: float, seed: int, n: int, cache: Path | None = None
+) -> TrainedOccupants:
+    """The first ``n`` occupants of ``settings.letters`` in comfort band ``band``, trained alone
+    from ``seed``'s occupant stream; read from / written to ``cache`` when given."""
+    specs = tuple(OccupantSpec.paper(letter, band=band) for letter in settings.letters[:n])
+    simulation = SimulationConfig(
+        home=settings.home, occupants=specs, training=settings.occupant_training
+    )
+    path = None if cache is None else cache / f"d{band:.2f}_n{n}_seed{seed}.npz"
+    if path is not None and path.exists():
+        stored = load_occupants(path)
+        if stored.config == simulation and stored.seed == seed:
+            return stored
+    trained = train_occupants(stream_seed("occupants", seed), simulation)
+    if path is not None:
+        save_occupants(path, trained)
+    return trained
+
+
+def first_occupants(trained: TrainedOccupants, n: int) -> TrainedOccupants:
+    """The first ``n`` occupants of a trained set (each learnt alone, so this is exact)."""
+    config = dataclasses.replace(trained.config, occupants=trained.config.occupants[:n])
+    return trained._replace(
+        config=config,
+        tables=jax.tree.map(lambda table: table[:n], trained.tables),
+        training_metrics=jax.tree.map(lambda curve: curve[:n], trained.training_metrics),
+    )
+
+
+def stacked_home_params(occupants: Sequence[TrainedOccupants]):
+    """The frozen occupants of every seed as one ``HomeParams`` (leading axis: seed)."""
+    return jax.tree.map(lambda *parts: jnp.stack(parts), *(t.params() for t in occupants))
+
+
+@functools.cache
+def _vmapped_protocol(protocol: Callable, home: HomeConfig, config, train: int, test: int):
+    """``run(keys, home_params)`` of many seeds at once, compiled once per config (and shape)."""
+
+    def run(key, home_params):
+        return protocol(key, home_params, home, config, train, test)
+
+    return jax.jit(jax.vmap(run))
+
+
+def run_shs_on_seeds(
+    protocol: Callable,
+    stream: str,
+    settings: ExperimentSettings,
+    config: Any,
+    train_episodes: int,
+    test_episodes: int,
+    occupants: Sequence[TrainedOccupants],
+):
+    """``protocol(key, home_params, home, config, train_episodes, test_episodes)`` (the POSHS's
+    ``run_poshs`` or the networks' ``run_neural_shs``) on every seed at once, each seed's key from
+    ``stream`` and its frozen ``occupants``; returns the protocol's result, leading axis seed."""
+    runner = _vmapped_protocol(protocol, settings.home, config, train_episodes, test_episodes)
+    return runner(stream_keys(stream, settings.seed_list), stacked_home_params(occupants))
+
+
+def unit_record(
+    settings: ExperimentSettings, band: float, n_occupants: int, **own: Any
+) -> dict[str, Any]:
+    """A unit's record: what every unit depends on (its occupants, seeds, home, the occupants'
+    training) and ``own``, the settings of its controller and protocol."""
+    return {
+        "band": band,
+        "occupant_letters": list(settings.letters[:n_occupants]),
+        "seeds": settings.seed_list,
+        "home": dataclasses.asdict(settings.home),
+        "occupant_training": dataclasses.asdict(settings.occupant_training),
+        **own,
+    }
+
+
+# -- unit files ------------------------------------------------------------------------------
+
+
+def save_unit(path: Path, record: Mapping[str, Any], result: NamedTuple) -> None:
+    """Save a unit's arrays (a NamedTuple of arrays) with its settings record, atomically."""
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, record=json.dumps(record, sort_keys=True), **result._asdict())
+    atomic_write(path, buffer.getvalue())
+
+
+def load_unit(path: Path, record: Mapping[str, Any], result_type: type):
+    """The unit stored at ``path`` if it exists and was made with ``record``; else None."""
+    if not path.exists():
+        return None
+    with np.load(path) as data:
+        if str(data["record"]) != json.dumps(record, sort_keys=True):
+            return None
+        if not set(result_type._fields) <= set(data.files):
+            return None
+        return result_type(**{name: data[name] for name in result_type._fields})
+
+
+def csv_bytes(rows: list[dict[str, Any]]) -> bytes:
+    """Rows of equal keys as CSV (``None`` → empty)."""
+    buffer = io.StringIO()
+    if rows:
+        writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: "" if v is None else v for k, v in row.items()})
+    return buffer.getvalue().encode()
+
+
+# -- running units ---------------------------------------------------------------------------
+
+
+def _finished(
+    units: Sequence[Unit], folder: Path, selected: Sequence[Unit], resume: bool
+) -> dict[str, Any]:
+    """The saved units to reuse: every matching one when resuming, else the unselected ones."""
+    finished = {}
+    for unit in units:
+        if resume or unit not in selected:
+            stored = load_unit(folder / f"{unit.name}.npz", unit.record, unit.result_type)
+            if stored is not None:
+                finished[unit.name] = stored
+    return finished
+
+
+def _occupants_needed(pending: Sequence[Unit]) -> dict[float, int]:
+    """Per comfort band, the most occupants a pending unit of that band needs."""
+    largest: dict[float, int] = {}
+    for unit in pending:
+        largest[unit.band] = max(largest.get(unit.band, 0), unit.n_occupants)
+    return largest
+
+
+def _completed(pending: Sequence[Unit], run: Callable, workers: int) -> Iterator[tuple]:
+    """(unit, result) of each pending unit as it finishes, ``workers`` at a time."""
+    if workers == 1:
+        for unit in pending:
+            yield run(unit)
+        return
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(run, unit) for unit in pending]
+        try:
+            for future in as_completed(futures):
+                yield future.result()
+        finally:
+            for future in futures:
+                future.cancel()  # after a failure, start no other unit
+
+
+def run_units(
+    units: Sequence[Unit],
+    settings: ExperimentSettings,
+    out: Path,
+    folder: Path,
+    *,
+    resume: bool = False,
+    selected: Sequence[str] | None = None,
+    workers: int = 1,
+    progress: bool = True,
+    echo: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """The results of every finished unit by name: reused from ``folder/units/`` or computed.
+
+    ``selected`` names the units to run (default: all); the others are read if saved. Occupants
+    are trained (or read from ``out/occupants/``) for the pending units only.
+    """
+    from tqdm import tqdm
+
+    known = [unit.name for unit in units]
+    if selected is not None and not set(selected) <= set(known):
+        raise ValueError(f"units={sorted(set(selected) - set(known))}: allowed {sorted(known)}")
+    chosen = [unit for unit in units if selected is None or unit.name in selected]
+    unit_folder = folder / UNIT_FOLDER
+    results = _finished(units, unit_folder, chosen, resume)
+    reused = sorted(unit.name for unit in chosen if unit.name in results)
+    if reused:
+        echo(f"resuming: reusing finished unit(s) {', '.join(reused)}")
+    pending = [unit for unit in chosen if unit.name not in results]
+    largest = _occupants_needed(pending)
+    steps = len(largest) * settings.seeds + len(pending)
+    desc = folder.name.replace("_", "-")
+    with tqdm(total=steps, desc=desc, unit="step", disable=not progress) as bar:
+        trained: dict[float, list[TrainedOccupants]] = {}
+        for band, n in largest.items():
+            trained[band] = []
+            for seed in settings.seed_list:
+                bar.set_postfix_str(f"training {n} occupants, d={band}, seed {seed}")
+                cache = out / OCCUPANT_CACHE
+                trained[band].append(trained_occupants(settings, band, seed, n, cache=cache))
+                bar.update()
+
+        def run(unit: Unit) -> tuple[Unit, Any]:
+            occupants = [first_occupants(t, unit.n_occupants) for t in trained[unit.band]]
+            result = unit.run(occupants)
+            save_unit(unit_folder / f"{unit.name}.npz", unit.record, result)
+            return unit, result
+
+        for unit, result in _completed(pending, run, workers):
+            results[unit.name] = result
+            bar.set_postfix_str(f"finished {unit.name}")
+            bar.update()
+    return results
+
+
+# -- the whole experiment --------------------------------------------------------------------
+
+
+def run_experiment(
+    experiment: Experiment,
+    settings: ExperimentSettings,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    units: Sequence[str] | None = None,
+    workers: int = 1,
+    progress: bool = True,
+    command: list[str] | None = None,
+    echo: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Run ``experiment``'s units (see ``run_units``) into ``out/<experiment.folder>/``, write
+    its outputs and return its summary (built from every finished unit)."""
+    out = Path(out)
+    folder = out / experiment.folder
+    results = run_units(
+        experiment.units,
+        settings,
+        out,
+        folder,
+        resume=resume,
+        selected=units,
+        workers=workers,
+        progress=progress,
+        echo=echo,
+    )
+    summary = experiment.summary(results)
+    atomic_write(folder / "summary.json", json.dumps(summary, indent=2).encode())
+    tables = experiment.tables(summary)
+    for name, rows in tables.items():
+        atomic_write(folder / name, csv_bytes(rows))
+    figure_paths = experiment.figures(summary, results, folder)
+    record = run_metadata(dataclasses.asdict(settings), settings.seed_list, command or [])
+    record["units"] = sorted(results)
+    write_run_metadata(folder / "run.json", record)
+    echo(experiment.text(summary))
+    names = ["summary.json", *tables, *(p.name for p in figure_paths), "run.json"]
+    echo(f"wrote {folder}: {', '.join(names)}, units/")
+    return summary

@@ -1,0 +1,126 @@
+"""The runner's shared machinery on cheap units: resuming, records, selection, threads, outputs.
+
+The units here do no simulation: each returns its name's length and the occupants it was
+given, and counts its calls. Only the occupants are real (one seed, trained for 25 episodes,
+the compiled chunk ``test_exp_a`` shares), trained once and then read from the cache.
+"""
+
+import json
+from typing import NamedTuple
+
+import numpy as np
+import pytest
+
+from bayes_home.config import TrainingConfig
+from experiments.exp_a import ExpAConfig
+from experiments.runner import Experiment, Unit, run_experiment, run_units
+
+SETTINGS = ExpAConfig(
+    seeds=1, first_seed=4, occupant_training=TrainingConfig(episodes=25, chunk_episodes=25)
+)
+
+
+class CheapResult(NamedTuple):
+    value: np.ndarray  # (seeds,)
+    occupants: np.ndarray  # (seeds,) how many occupants the unit was given
+
+
+def cheap_unit(name: str, calls: list[str], record=None, n: int = 2) -> Unit:
+    """A unit whose result is its name's length; ``calls`` records each run."""
+
+    def run(occupants):
+        calls.append(name)
+        assert len(occupants) == SETTINGS.seeds
+        return CheapResult(
+            value=np.full(len(occupants), len(name), dtype=float),
+            occupants=np.array([len(t.config.occupants) for t in occupants]),
+        )
+
+    return Unit(name, 0.25, n, record or {"name": name}, CheapResult, run)
+
+
+def run(units, folder, **options):
+    return run_units(units, SETTINGS, folder.parent, folder, progress=False, **options)
+
+
+@pytest.fixture
+def folder(tmp_path):
+    return tmp_path / "exp_x"
+
+
+def test_every_unit_runs_once_and_is_saved(folder):
+    calls = []
+    results = run([cheap_unit("one", calls), cheap_unit("three", calls, n=1)], folder)
+    assert calls == ["one", "three"]
+    assert results["three"].value.tolist() == [5.0]
+    assert results["one"].occupants.tolist() == [2] and results["three"].occupants.tolist() == [1]
+    assert sorted(p.name for p in (folder / "units").iterdir()) == ["one.npz", "three.npz"]
+
+
+def test_resume_reuses_a_finished_unit_and_recomputes_one_whose_record_changed(folder):
+    calls = []
+    run([cheap_unit("same", calls), cheap_unit("changed", calls)], folder)
+    saved = (folder / "units" / "same.npz").stat().st_mtime_ns
+    calls.clear()
+    printed = []
+    units = [cheap_unit("same", calls), cheap_unit("changed", calls, record={"episodes": 21})]
+    results = run(units, folder, resume=True, echo=printed.append)
+    assert calls == ["changed"]
+    assert (folder / "units" / "same.npz").stat().st_mtime_ns == saved
+    assert results["same"].value.tolist() == [4.0]
+    assert printed == ["resuming: reusing finished unit(s) same"]
+
+
+def test_without_resume_every_selected_unit_is_recomputed(folder):
+    calls = []
+    run([cheap_unit("a", calls), cheap_unit("b", calls)], folder)
+    calls.clear()
+    results = run([cheap_unit("a", calls), cheap_unit("b", calls)], folder, selected=["b"])
+    assert calls == ["b"]
+    assert set(results) == {"a", "b"}  # the unselected unit is read for the summary
+
+
+def test_unknown_unit_names_are_rejected(folder):
+    with pytest.raises(ValueError, match=r"units=\['c'\]: allowed \['a'\]"):
+        run([cheap_unit("a", [])], folder, selected=["c"])
+
+
+def test_worker_threads_give_the_results_of_one_worker(tmp_path):
+    names = ["w", "xx", "yyy", "zzzz"]
+    one = run([cheap_unit(name, []) for name in names], tmp_path / "one")
+    two = run([cheap_unit(name, []) for name in names], tmp_path / "two", workers=2)
+    assert set(two) == set(names)
+    for name in names:
+        assert two[name] == one[name]
+
+
+def test_a_failing_unit_stops_the_run_and_saves_nothing_for_it(folder):
+    def broken(occupants):
+        raise RuntimeError("unit failed")
+
+    units = [Unit("broken", 0.25, 2, {}, CheapResult, broken), cheap_unit("later", [])]
+    with pytest.raises(RuntimeError, match="unit failed"):
+        run(units, folder)
+    assert not (folder / "units" / "broken.npz").exists()
+
+
+def test_run_experiment_writes_the_declared_outputs(tmp_path):
+    experiment = Experiment(
+        folder="exp_x",
+        units=[cheap_unit("a", [])],
+        summary=lambda results: {"a": float(results["a"].value[0])},
+        tables=lambda summary: {"table.csv": [{"unit": "a", "value": summary["a"], "low": None}]},
+        figures=lambda summary, results, folder: [],
+        text=lambda summary: f"a = {summary['a']}",
+    )
+    printed = []
+    summary = run_experiment(experiment, SETTINGS, tmp_path, progress=False, echo=printed.append)
+    folder = tmp_path / "exp_x"
+    assert summary == {"a": 1.0}
+    assert json.loads((folder / "summary.json").read_text()) == summary
+    assert (folder / "table.csv").read_text() == "unit,value,low\na,1.0,\n"
+    record = json.loads((folder / "run.json").read_text())
+    assert record["seeds"] == [4] and record["units"] == ["a"]
+    assert record["config"]["occupant_training"]["episodes"] == 25
+    assert printed == ["a = 1.0", f"wrote {folder}: summary.json, table.csv, run.json, units/"]
+    assert (tmp_path / "occupants").is_dir()  # the occupant cache lies beside the experiments
