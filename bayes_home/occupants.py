@@ -22,7 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from bayes_home.config import HomeConfig, SimulationConfig, TrainingConfig
-from bayes_home.home import SHS_NONE, HomeParams, OccupantTables, StepRecord, home_params, make_home
+from bayes_home.home import SHS_NONE, HomeParams, StepRecord, home_params, make_home
+from bayes_home.policy import OccupantTables
 from inference.files import atomic_write
 
 __all__ = [

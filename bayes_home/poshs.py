@@ -19,16 +19,16 @@ Choices where the paper is silent (README):
 - With every pool slot in use, an episode declared new updates the closest entry instead.
 - Identification: the entry with the highest final belief, unless the rule declares the episode
   new (then −1).
-- When applied, the SHS acts only once its belief in one entry reaches ``confidence`` (0.9), only
-  with an action its Q-values are sure of (``action_confidence``), and not after the occupant has
-  undone one of its moves in the episode.
+- When applied, the SHS acts only once its belief in one entry reaches ``belief_threshold``
+  (0.9), only with an action its Q-values are sure of (``action_margin``), and not after the
+  occupant has undone one of its moves in the episode.
 
-Everything is pure JAX: ``run_poshs(key, ...)`` is jit-able and ``jax.vmap`` runs many seeds.
+``make_poshs(config, home)`` is the controller on the interface of ``bayes_home.shs``;
+``run_poshs(key, ...)`` runs it through the protocol, jit-able, and ``jax.vmap`` runs many seeds.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -36,19 +36,24 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from bayes_home.config import N_ACTIVITIES, HomeConfig
-from bayes_home.home import (
-    SHS_ACTIONS,
-    SHS_NONE,
-    HomeParams,
-    make_home,
-    shs_protocol,
-    sure_of_action,
-    undoes_shs_action,
+from bayes_home.config import N_ACTIVITIES, HomeConfig, reject
+from bayes_home.home import SHS_ACTIONS, SHS_NONE, HomeParams, Observation
+from bayes_home.shs import (
+    PlayedEpisode,
+    Proposal,
+    ProtocolResult,
+    Shs,
+    Step,
+    action_margin_met,
+    belief_gate,
+    episode_totals,
+    run_protocol,
 )
 from inference.estimators import moments_to_preferences, moving_average_update
 from inference.filter import (
+    BeliefState,
     FilterConfig,
+    FilterParams,
     belief_probabilities,
     filter_episode,
     filter_params,
@@ -62,8 +67,9 @@ __all__ = [
     "EpisodeLog",
     "PoolState",
     "PoshsConfig",
-    "PoshsResult",
+    "PoshsEpisode",
     "init_pool",
+    "make_poshs",
     "parameter_count",
     "q_update",
     "run_poshs",
@@ -99,13 +105,13 @@ class PoshsConfig:
     # `none`. Acting on a split belief moves TH the way one occupant would, the other occupant
     # (indifferent to humidity, content anywhere in its band) stays there, and its readings then
     # look like someone else's. 0 = always act (the paper).
-    confidence: float = 0.9
+    belief_threshold: float = 0.9
     # [choice] ... and only when its Q-values say the occupant is sure to press that button:
-    # Q_net(a) − Q_net(none) ≥ 2·action_confidence − 1 (``bayes_home.home.sure_of_action``). A
-    # move the occupant would not have made leaves it at a TH off its usual path, where a frozen
-    # occupant's policy is untrained (measured: seed 4, N = 4, one wrong decH → reward 8
-    # instead of 281). 0 = no such check.
-    action_confidence: float = 0.9
+    # Q_net(a) − Q_net(none) ≥ action_margin (``bayes_home.shs.action_margin_met``; 0.8 = the
+    # occupant presses it ≥ 90 % of the time). A move the occupant would not have made leaves it
+    # at a TH off its usual path, where a frozen occupant's policy is untrained (measured: seed 4,
+    # N = 4, one wrong decH → reward 8 instead of 281). −1 = no such check (the paper).
+    action_margin: float = 0.8
     # [choice] Once the occupant undoes an SHS move in an episode, the SHS stops acting in it:
     # an SHS sure of the wrong occupant would otherwise fight it until the timer.
     yield_on_override: bool = True
@@ -116,7 +122,7 @@ class PoshsConfig:
 
     def __post_init__(self) -> None:
         def fail(name, allowed):
-            raise ValueError(f"poshs.{name} = {getattr(self, name)!r} is not allowed: {allowed}")
+            reject("poshs", name, getattr(self, name), allowed)
 
         if not (isinstance(self.capacity, int) and self.capacity >= 1):
             fail("capacity", "a whole number of pool slots ≥ 1")
@@ -139,9 +145,10 @@ class PoshsConfig:
         for name in ("epsilon_min", "test_epsilon"):
             if not 0 <= getattr(self, name) <= 1:
                 fail(name, "a probability in [0, 1]")
-        for name in ("confidence", "action_confidence"):
-            if not 0 <= getattr(self, name) <= 1:
-                fail(name, "a probability in [0, 1]")
+        if not 0 <= self.belief_threshold <= 1:
+            fail("belief_threshold", "a probability in [0, 1]")
+        if not -1 <= self.action_margin <= 1:
+            fail("action_margin", "a difference of probabilities in [−1, 1] (−1: no check)")
         if not 0 <= self.moving_average <= 1:
             fail("moving_average", "a weight in [0, 1]")
 
@@ -182,11 +189,6 @@ class EpisodeLog(NamedTuple):
     occupant_reward: jax.Array  # episode total
     th_steps: jax.Array  # occupant TH-setting steps
     shs_reward: jax.Array  # episode total of the SHS's reward
-
-
-class PoshsResult(NamedTuple):
-    log: EpisodeLog
-    pool: PoolState
 
 
 def parameter_count(n_occupants: int, home: HomeConfig) -> int:
@@ -247,58 +249,60 @@ def _epsilon_greedy(key, q, known, epsilon):
     return jnp.where(jax.random.uniform(key_explore) < epsilon, random, greedy)
 
 
-def _make_episode(config: PoshsConfig, home: HomeConfig, applied: bool, learning: bool = True):
-    """One episode with the POSHS acting, then its end-of-episode pool and Q updates."""
-    env = make_home(dataclasses.replace(home, shs_applied=applied))
+class PoshsEpisode(NamedTuple):
+    """The POSHS's working memory during an episode."""
+
+    params: FilterParams  # the pool's preferences as the filter sees them
+    belief: BeliefState  # belief over the pool entries and the episode's moments
+
+
+class _Novelty(NamedTuple):
+    """The end-of-episode verdict of both new-occupant rules and the episode's preferences."""
+
+    jsd: object  # NoveltyDecision of the JSD rule
+    bayes: object  # NoveltyDecision of the Bayesian rule
+    decision: object  # the one in use
+    declared_new: jax.Array  # bool
+    preferences: Preferences  # the episode's (n_activities, 2)
+    counts: jax.Array  # (n_activities,) valid readings per activity
+
+
+def make_poshs(config: PoshsConfig, home: HomeConfig) -> Shs:
+    """The POSHS as an SHS (``bayes_home.shs``): its state is the pool (``PoolState``)."""
     prior = config.filter.prior
     prior_mean = jnp.asarray(prior.mean_loc, jnp.float32)
     prior_spread = jnp.asarray(prior.mean_scale, jnp.float32)
     n_activities = config.n_activities
 
-    def episode(key, pool: PoolState, home_params: HomeParams, occupant, epsilon):
-        key_reset, key_steps = jax.random.split(key)
+    def begin(pool: PoolState) -> PoshsEpisode:
         params = filter_params(Preferences(pool.mean, pool.std), config.filter)
-        start = init_belief(_log_prior(pool.active), n_activities)
-        obs, state = env.reset(key_reset, home_params, occupant)
+        return PoshsEpisode(params, init_belief(_log_prior(pool.active), n_activities))
 
-        def step(carry, key_step):
-            state, obs, belief, overridden = carry
-            key_act, key_env = jax.random.split(key_step)
-            here = (slice(None), obs.activity, obs.temperature_index, obs.humidity_index)
-            b = belief_probabilities(belief)
-            q_net = b @ pool.q[here]
-            known = b @ (pool.visits[here] > 0) > 0.5  # tried by the entries the belief trusts
-            action = _epsilon_greedy(key_act, q_net, known, epsilon)
-            if applied:  # act ahead of the occupant only when it is known who is home
-                confident = belief_probabilities(belief).max() >= config.confidence
-                sure = sure_of_action(q_net, action, config.action_confidence)
-                action = jnp.where(confident & sure & ~overridden, action, SHS_NONE)
-            next_obs, state, shs_reward, done, record = env.step(
-                key_env, state, action, home_params
-            )
-            # The occupant undid the SHS's move (e.g. SHS incT, occupant decT): yield to it.
-            undone = undoes_shs_action(action, record.occupant_action)
-            overridden = overridden | (undone & config.yield_on_override)
-            seen = record.valid & record.active
-            belief = update_belief(
-                belief, params, record.activity, record.temperature, record.humidity, seen,
-                config.filter,
-            )  # fmt: skip
-            memory = (tuple(obs), action, shs_reward, tuple(next_obs), done, record)
-            return (state, next_obs, belief, overridden), (memory, belief_probabilities(belief))
-
-        (_, _, belief, _), (memory, beliefs) = jax.lax.scan(
-            step, (state, obs, start, jnp.bool_(False)), jax.random.split(key_steps, home.max_steps)
+    def act(key, pool: PoolState, episode: PoshsEpisode, obs: Observation, epsilon):
+        here = (slice(None), obs.activity, obs.temperature_index, obs.humidity_index)
+        belief = belief_probabilities(episode.belief)
+        q_net = belief @ pool.q[here]
+        known = belief @ (pool.visits[here] > 0) > 0.5  # tried by the entries the belief trusts
+        action = _epsilon_greedy(key, q_net, known, epsilon)
+        sure = belief_gate(belief, config.belief_threshold) & action_margin_met(
+            q_net, action, config.action_margin
         )
-        obs_t, a_t, r_t, obs_tp1, done, record = memory
-        valid = record.valid & record.active
+        return episode, Proposal(action, sure)
 
-        # End of episode: the new-occupant rule against the known entries.
-        episode_preferences = moments_to_preferences(belief.moments, config.filter.std_floor)
+    def observe(pool: PoolState, episode: PoshsEpisode, step: Step):
+        record = step.record
+        belief = update_belief(
+            episode.belief, episode.params, record.activity, record.temperature, record.humidity,
+            record.valid & record.active, config.filter,
+        )  # fmt: skip
+        return episode._replace(belief=belief), belief_probabilities(belief)
+
+    def novelty(pool: PoolState, belief: BeliefState, record, valid) -> _Novelty:
+        preferences = moments_to_preferences(belief.moments, config.filter.std_floor)
         counts = belief.moments.count
         known = Preferences(pool.mean, pool.std)
         jsd = jsd_rule(
-            episode_preferences, counts, known, config.tau, active=pool.active,
+            preferences, counts, known, config.tau, active=pool.active,
             combine=config.combine, amplification=config.amplification,
         )  # fmt: skip
         bayes = bayes_rule(
@@ -308,79 +312,107 @@ def _make_episode(config: PoshsConfig, home: HomeConfig, applied: bool, learning
         )  # fmt: skip
         decision = jsd if config.rule == "jsd" else bayes
         declared_new = decision.is_new | ~pool.active.any()
-        final_belief = jnp.where(pool.active, belief_probabilities(belief), -1.0)
-        identified = jnp.where(declared_new, -1, jnp.argmax(final_belief)).astype(jnp.int32)
+        return _Novelty(jsd, bayes, decision, declared_new, preferences, counts)
 
-        # Pool update: add the episode as a new entry, or blend it into the closest one.
+    def update_pool(pool: PoolState, verdict: _Novelty) -> tuple[PoolState, jax.Array]:
+        """Add the episode as a new entry, or blend it into the closest one."""
         free = ~pool.active
-        add = declared_new & free.any()
-        entry = jnp.where(add, jnp.argmax(free), decision.closest).astype(jnp.int32)
-        observed = (counts > 0)[:, None]
+        add = verdict.declared_new & free.any()
+        entry = jnp.where(add, jnp.argmax(free), verdict.decision.closest).astype(jnp.int32)
+        observed = (verdict.counts > 0)[:, None]
         fresh = Preferences(
-            mean=jnp.where(observed, episode_preferences.mean, prior_mean),
-            std=jnp.where(observed, episode_preferences.std, prior_spread),
+            mean=jnp.where(observed, verdict.preferences.mean, prior_mean),
+            std=jnp.where(observed, verdict.preferences.std, prior_spread),
         )
         blended = moving_average_update(
             Preferences(pool.mean[entry], pool.std[entry]),
-            episode_preferences,
-            counts,
+            verdict.preferences,
+            verdict.counts,
             config.moving_average,
         )
-        new_mean = jnp.where(add, fresh.mean, blended.mean)
-        new_std = jnp.where(add, fresh.std, blended.std)
         updated = PoolState(
-            mean=pool.mean.at[entry].set(new_mean),
-            std=pool.std.at[entry].set(new_std),
+            mean=pool.mean.at[entry].set(jnp.where(add, fresh.mean, blended.mean)),
+            std=pool.std.at[entry].set(jnp.where(add, fresh.std, blended.std)),
             active=pool.active.at[entry].set(True),
             seen=pool.seen.at[entry].add(1),
             q=pool.q.at[entry].set(jnp.where(add, 0.0, pool.q[entry])),
             visits=pool.visits.at[entry].set(jnp.where(add, 0, pool.visits[entry])),
         )
+        return updated, entry
 
-        # Q update from the episode memory, with beliefs recomputed under the updated pool.
-        updated_params = filter_params(Preferences(updated.mean, updated.std), config.filter)
-        first = init_belief(_log_prior(updated.active), n_activities)
+    def learn(pool: PoolState, steps: Step, valid) -> PoolState:
+        """Q update from the episode memory, beliefs recomputed under the updated pool (a new
+        entry learns from the episode that created it; a blended entry's preferences moved)."""
+        record = steps.record
+        params = filter_params(Preferences(pool.mean, pool.std), config.filter)
+        first = init_belief(_log_prior(pool.active), n_activities)
         _, refiltered = filter_episode(
-            updated_params, record.activity, record.temperature, record.humidity, valid,
-            config.filter, state=first,
+            params, record.activity, record.temperature, record.humidity, valid, config.filter,
+            state=first,
         )  # fmt: skip
         b_before = jnp.concatenate([belief_probabilities(first)[None], refiltered[:-1]])
 
-        def learn(tables, inputs):
+        def update(tables, inputs):
             o_t, a, r, o_tp1, terminal, live, b = inputs
             alpha = jnp.where(live, config.learning_rate, 0.0)
             q, visits = tables
             return q_update(q, visits, o_t, a, r, b, o_tp1, terminal, alpha, config.discount), None
 
-        (q, visits), _ = jax.lax.scan(
-            learn,
-            (updated.q, updated.visits),
-            (obs_t, a_t, r_t, obs_tp1, done, record.active, b_before),
-        )
-        updated = updated._replace(q=q, visits=visits)
+        memory = (
+            tuple(steps.observation), steps.action, steps.shs_reward,
+            tuple(steps.next_observation), steps.done, record.active, b_before,
+        )  # fmt: skip
+        (q, visits), _ = jax.lax.scan(update, (pool.q, pool.visits), memory)
+        return pool._replace(q=q, visits=visits)
+
+    def end_episode(key, pool: PoolState, episode: PoshsEpisode, played: PlayedEpisode, learning):
+        record = played.steps.record
+        valid = record.valid & record.active
+        verdict = novelty(pool, episode.belief, record, valid)
+        final_belief = jnp.where(pool.active, belief_probabilities(episode.belief), -1.0)
+        identified = jnp.where(verdict.declared_new, -1, jnp.argmax(final_belief))
+        updated, entry = update_pool(pool, verdict)
+        totals = episode_totals(record)
         log = EpisodeLog(
-            phase=jnp.int32(applied),
-            occupant=jnp.asarray(occupant, jnp.int32),
-            identified=identified,
+            phase=played.phase,
+            occupant=played.occupant,
+            identified=identified.astype(jnp.int32),
             updated_entry=entry,
-            declared_new=declared_new,
-            novelty_score=decision.score,
-            jsd_score=jsd.score,
-            bayes_score=bayes.score,
-            belief=beliefs,
+            declared_new=verdict.declared_new,
+            novelty_score=verdict.decision.score,
+            jsd_score=verdict.jsd.score,
+            bayes_score=verdict.bayes.score,
+            belief=played.traces,
             activity=record.activity,
             temperature=record.temperature,
             humidity=record.humidity,
             valid=valid,
             shs_action=record.shs_action,
             occupant_action=record.occupant_action,
-            occupant_reward=record.reward.sum(),
-            th_steps=(record.active & ~record.valid).sum(),
-            shs_reward=record.shs_reward.sum(),
+            occupant_reward=totals.occupant_reward,
+            th_steps=totals.th_steps,
+            shs_reward=totals.shs_reward,
         )
-        return (updated if learning else pool), log
+        return (learn(updated, played.steps, valid) if learning else pool), log
 
-    return episode
+    def exploration(index, train_episodes: int):
+        """[choice] ε_x = max(ε_min, exp(−decay · x / training episodes))."""
+        return jnp.maximum(
+            config.epsilon_min, jnp.exp(-config.epsilon_decay * index / train_episodes)
+        )
+
+    return Shs(
+        init=lambda key: init_pool(config, home),
+        begin=begin,
+        act=act,
+        observe=observe,
+        end_episode=end_episode,
+        exploration=exploration,
+        test_epsilon=config.test_epsilon,
+        shadow_training=config.shadow_training,
+        learns_at_test=config.learn_at_test,
+        yield_on_override=config.yield_on_override,
+    )
 
 
 def run_poshs(
@@ -390,40 +422,9 @@ def run_poshs(
     config: PoshsConfig,
     train_episodes: int = 150,
     test_episodes: int = 50,
-) -> PoshsResult:
-    """Train the POSHS with frozen occupants, then test it (SPEC §8 A).
-
-    ``home_params`` holds the frozen occupants (``TrainedOccupants.params()``, computed outside
-    any jit); ``home`` their home config. Training: ``train_episodes`` episodes, a random occupant
-    each, SHS in shadow mode (unless ``config.shadow_training`` is False), ε decaying to
-    ``epsilon_min``. Test: ``test_episodes`` per occupant in a random order, SHS applied,
-    ε = ``epsilon_min``; the POSHS keeps learning. jit with ``home``, ``config`` and the episode
-    counts static; vmap over ``key`` and ``home_params`` to run many seeds.
-    """
-    n_occupants = home_params.pmv.shape[0]
-    training = _make_episode(config, home, applied=not config.shadow_training)
-    testing = _make_episode(config, home, applied=True, learning=config.learn_at_test)
-    key_train, key_test, key_who, key_order = jax.random.split(key, 4)
-    who, order = shs_protocol(key_who, key_order, n_occupants, train_episodes, test_episodes)
-
-    def train_step(pool, inputs):
-        key, x, occupant = inputs
-        epsilon = jnp.maximum(
-            config.epsilon_min, jnp.exp(-config.epsilon_decay * x / train_episodes)
-        )
-        return training(key, pool, home_params, occupant, epsilon)
-
-    def test_step(pool, inputs):
-        key, occupant = inputs
-        return testing(key, pool, home_params, occupant, config.test_epsilon)
-
-    pool, train_log = jax.lax.scan(
-        train_step,
-        init_pool(config, home),
-        (jax.random.split(key_train, train_episodes), jnp.arange(train_episodes), who),
+) -> ProtocolResult:
+    """Train the POSHS with frozen occupants, then test it (SPEC §8 A): ``bayes_home.shs``'s
+    protocol with ``make_poshs``; the result's ``state`` is the final pool."""
+    return run_protocol(
+        make_poshs(config, home), key, home_params, home, train_episodes, test_episodes
     )
-    pool, test_log = jax.lax.scan(
-        test_step, pool, (jax.random.split(key_test, order.shape[0]), order)
-    )
-    log = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), train_log, test_log)
-    return PoshsResult(log=log, pool=pool)

@@ -6,15 +6,17 @@
   network, ε-greedy action choice.
 - ``bayes_home.baselines.controller``: the networks as smart home systems: acting in the home,
   learning from replayed episodes, identifying the occupant by KS tests of embeddings
-  (``run_neural_shs``, Experiments B and C).
+  (``make_neural_shs`` on the interface of ``bayes_home.shs``; ``run_neural_shs`` for
+  Experiments B and C).
 """
 
 from bayes_home.baselines.controller import (
     NETWORKS,
     NeuralEpisodeLog,
-    NeuralResult,
     NeuralShsConfig,
+    NeuralState,
     build_network,
+    make_neural_shs,
     run_neural_shs,
 )
 from bayes_home.baselines.dqn import (
@@ -48,8 +50,8 @@ __all__ = [
     "Batch",
     "LstmQNetwork",
     "NeuralEpisodeLog",
-    "NeuralResult",
     "NeuralShsConfig",
+    "NeuralState",
     "QLearningConfig",
     "QOutput",
     "TrainState",
@@ -59,6 +61,7 @@ __all__ = [
     "epsilon_greedy",
     "exploration_rate",
     "init_train_state",
+    "make_neural_shs",
     "parameter_count",
     "run_neural_shs",
     "td_loss",

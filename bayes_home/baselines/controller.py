@@ -24,12 +24,13 @@ Test episodes use the trained network greedily (ε = ``test_epsilon``), with the
 applied before the occupant acts, and change neither the network nor the pool. As with the POSHS,
 an applied SHS yields for the rest of an episode once the occupant undoes one of its moves.
 
-Everything is pure JAX: ``run_neural_shs(key, ...)`` is jit-able and ``jax.vmap`` runs many seeds.
+``make_neural_shs(config, home, train_episodes)`` is the controller on the interface of
+``bayes_home.shs``; ``run_neural_shs(key, ...)`` runs it through the protocol, jit-able, and
+``jax.vmap`` runs many seeds.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -52,24 +53,34 @@ from bayes_home.baselines.networks import (
     TransformerQNetwork,
     encode_step,
 )
-from bayes_home.config import N_ACTIVITIES, HomeConfig
-from bayes_home.home import (
-    SHS_NONE,
-    HomeParams,
-    make_home,
-    shs_protocol,
-    sure_of_action,
-    undoes_shs_action,
+from bayes_home.config import N_ACTIVITIES, HomeConfig, reject
+from bayes_home.home import SHS_NONE, HomeParams, Observation
+from bayes_home.shs import (
+    PlayedEpisode,
+    Proposal,
+    ProtocolResult,
+    Shs,
+    Step,
+    action_margin_met,
+    episode_totals,
+    press_share_met,
+    run_protocol,
 )
 from inference.novelty import EMBEDDING_SAMPLES, KS_ALPHA_LSTM, KS_ALPHA_TRANSFORMER, ks_rule
 
 __all__ = [
     "NETWORKS",
+    "EmbeddingPool",
+    "NeuralEpisode",
     "NeuralEpisodeLog",
-    "NeuralResult",
     "NeuralShsConfig",
+    "NeuralState",
     "build_network",
+    "identify_episode",
+    "make_neural_shs",
     "run_neural_shs",
+    "settled_features",
+    "store_episode",
 ]
 
 NETWORKS = {"lstm": LstmQNetwork, "transformer": TransformerQNetwork}
@@ -93,20 +104,21 @@ class NeuralShsConfig:
     batch_episodes: int = 8  # [choice] episodes per update: the one just played + replayed ones
     updates_per_episode: int = 2  # [choice] Adam steps after each training episode
     shadow_training: bool = True  # SPEC §4 [choice]: training actions scored, not applied
-    # [choice] An applied SHS acts only when its Q-values say the occupant is this sure to press
-    # the button (``bayes_home.home.sure_of_action``: Q(a) − Q(none) ≥ 2·confidence − 1), as the
-    # POSHS's ``action_confidence``; 0 = act on any greedy action (the paper).
-    confidence: float = 0.9
-    # [choice] ... and only where the occupants pressed that button in at least ``confidence`` of
-    # the training steps at this (activity, T, H): counts, unlike the network's Q-values, are
-    # calibrated (the POSHS's per-state Q-tables hold the same knowledge).
-    press_evidence: bool = True
+    # [choice] An applied SHS acts only when its Q-values say the occupant is sure to press the
+    # button: Q(a) − Q(none) ≥ action_margin (``bayes_home.shs.action_margin_met``), as the
+    # POSHS's; −1 = act on any greedy action (the paper).
+    action_margin: float = 0.8
+    # [choice] ... and only where the occupants pressed that button in at least this share of the
+    # training steps at this (activity, T, H) (``bayes_home.shs.press_share_met``): counts, unlike
+    # the network's Q-values, are calibrated (the POSHS's per-state Q-tables hold the same
+    # knowledge). 0 = no such check.
+    press_share: float = 0.9
     yield_on_override: bool = True  # [choice] as the POSHS: stop acting once the occupant undoes
     test_epsilon: float = 0.0  # [choice] as the POSHS: the test measures the greedy SHS
 
     def __post_init__(self) -> None:
         def fail(name, allowed):
-            raise ValueError(f"neural.{name} = {getattr(self, name)!r} is not allowed: {allowed}")
+            reject("neural", name, getattr(self, name), allowed)
 
         if self.network not in NETWORKS:
             fail("network", f"one of {sorted(NETWORKS)}")
@@ -118,9 +130,11 @@ class NeuralShsConfig:
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 fail(name, "a whole number ≥ 1")
-        for name in ("test_epsilon", "confidence"):
+        for name in ("test_epsilon", "press_share"):
             if not 0 <= getattr(self, name) <= 1:
                 fail(name, "a probability in [0, 1]")
+        if not -1 <= self.action_margin <= 1:
+            fail("action_margin", "a difference of probabilities in [−1, 1] (−1: no check)")
 
     @property
     def significance(self) -> float:
@@ -168,96 +182,29 @@ class NeuralEpisodeLog(NamedTuple):
     shs_moves: jax.Array  # SHS actions other than ``none`` taken
 
 
-class NeuralResult(NamedTuple):
-    log: NeuralEpisodeLog
-    train_state: TrainState
+class NeuralState(NamedTuple):
+    """What a neural SHS knows between episodes."""
+
+    train_state: TrainState  # online and target networks, optimiser
     pool: EmbeddingPool
+    memory: Memory  # the training episodes played so far
     presses: jax.Array  # (3, nT, nH, 5) what occupants pressed at each state in training
+    episodes: jax.Array  # int32, training episodes played (the next memory slot)
 
 
-def _episode_player(config: NeuralShsConfig, home: HomeConfig, applied: bool):
-    """``play(key, network, home_params, occupant, epsilon) -> (Batch of one episode, features
-    of the valid steps, valid mask, log values)``: one episode with the network acting."""
-    env = make_home(dataclasses.replace(home, shs_applied=applied))
-    temperatures = jnp.asarray(home.grid.temperatures, jnp.float32)
-    humidities = jnp.asarray(home.grid.humidities, jnp.float32)
+class NeuralEpisode(NamedTuple):
+    """A neural SHS's working memory during an episode."""
 
-    def features_of(activity, temperature, humidity, occupant_action, shs_action):
-        return encode_step(activity, temperature, humidity, occupant_action, shs_action, home.grid)
-
-    grid = home.grid
-    count_shape = (N_ACTIVITIES, grid.n_temperatures, grid.n_humidities, N_SHS_ACTIONS)
-
-    def play(key, network, home_params: HomeParams, occupant, epsilon, presses):
-        """``presses`` (3, nT, nH, 5): what occupants pressed at each state so far."""
-        key_reset, key_steps = jax.random.split(key)
-        obs, state = env.reset(key_reset, home_params, occupant)
-
-        def step(carry, inputs):
-            state, obs, cache, last_occupant, last_shs, overridden = carry
-            position, key_step = inputs
-            key_act, key_env = jax.random.split(key_step)
-            x = features_of(
-                obs.activity,
-                temperatures[obs.temperature_index],
-                humidities[obs.humidity_index],
-                last_occupant,
-                last_shs,
-            )
-            cache, q_values = network.step(cache, position, x)
-            action = epsilon_greedy(key_act, q_values, epsilon)
-            if applied:  # act ahead of the occupant only when sure what it would do
-                sure = sure_of_action(q_values, action, config.confidence)
-                if config.press_evidence:
-                    seen = presses[obs.activity, obs.temperature_index, obs.humidity_index]
-                    share = seen[action] / jnp.maximum(seen.sum(), 1.0)
-                    sure = sure & (share >= config.confidence)
-                action = jnp.where(sure & ~overridden, action, SHS_NONE)
-            next_obs, state, shs_reward, done, record = env.step(
-                key_env, state, action, home_params
-            )
-            undone = undoes_shs_action(action, record.occupant_action)
-            overridden = overridden | (undone & config.yield_on_override)
-            carry = (state, next_obs, cache, record.occupant_action, action, overridden)
-            return carry, (x, action, shs_reward, record)
-
-        start = (
-            state,
-            obs,
-            network.init_cache(),
-            jnp.int32(0),
-            jnp.int32(SHS_NONE),
-            jnp.bool_(False),
-        )
-        steps = (jnp.arange(home.max_steps), jax.random.split(key_steps, home.max_steps))
-        _, (x, actions, rewards, record) = jax.lax.scan(step, start, steps)
-        ends = record.active & ~jnp.roll(record.active, -1).at[-1].set(False)
-        episode = Batch(x, actions, rewards, record.active, ends)
-        valid = record.valid & record.active
-        # [choice] What the occupant settled on, without the SHS's actions: an applied SHS's
-        # moves at test would otherwise make every test episode look unlike the shadow ones.
-        settled = features_of(
-            record.activity, record.temperature, record.humidity, record.occupant_action, SHS_NONE
-        )
-        totals = (
-            record.reward.sum(),
-            (record.active & ~record.valid).sum(),
-            record.shs_reward.sum(),
-            (record.active & (record.shs_action != SHS_NONE)).sum(),
-        )
-        # What the occupant pressed (as an SHS action; `none` when not setting TH) where it acted.
-        t_index = jnp.rint((record.temperature - grid.temperature_min) / grid.temperature_step)
-        h_index = jnp.rint((record.humidity - grid.humidity_min) / grid.humidity_step)
-        pressed = jnp.where(record.occupant_action >= 2, record.occupant_action - 2, SHS_NONE)
-        here = (record.activity, t_index.astype(jnp.int32), h_index.astype(jnp.int32), pressed)
-        episode_presses = jnp.zeros(count_shape).at[here].add(record.active)
-        return episode, settled, valid, totals, episode_presses
-
-    return play
+    cache: object  # the network's step cache (LSTM state, Transformer keys and values)
+    position: jax.Array  # int32, the step about to be taken
+    last_occupant: jax.Array  # int32, the occupant's previous primitive
+    last_shs: jax.Array  # int32, the SHS's previous action
+    features: jax.Array  # (5,) the features the network read at this step
 
 
-def _identify(config: NeuralShsConfig, network, pool: EmbeddingPool, settled, valid):
-    """The KS decision for an episode's valid steps against the pool, under ``network``."""
+def identify_episode(config: NeuralShsConfig, network, pool: EmbeddingPool, settled, valid):
+    """The KS decision for an episode's settled features (S, 5) and valid steps (S,) against the
+    pool, every sequence embedded by ``network``."""
     features = jnp.concatenate([settled[None], pool.features])
     masks = jnp.concatenate([valid[None], pool.valid])
     embeddings = jax.vmap(network)(features, masks).step_embeddings
@@ -267,7 +214,7 @@ def _identify(config: NeuralShsConfig, network, pool: EmbeddingPool, settled, va
     )  # fmt: skip
 
 
-def _pool_update(pool: EmbeddingPool, decision, settled, valid) -> tuple[EmbeddingPool, jax.Array]:
+def store_episode(pool: EmbeddingPool, decision, settled, valid) -> tuple[EmbeddingPool, jax.Array]:
     """Store the episode as a new entry (or, when the pool is full, over the closest), or as the
     latest episode of the entry it matched. Returns the pool and the entry."""
     free = ~pool.active
@@ -283,6 +230,145 @@ def _pool_update(pool: EmbeddingPool, decision, settled, valid) -> tuple[Embeddi
     )
 
 
+def _init_state(config: NeuralShsConfig, home: HomeConfig, train_episodes: int, key) -> NeuralState:
+    """A fresh network, an empty pool, memory and press counts."""
+    length, capacity, grid = home.max_steps, config.capacity, home.grid
+    return NeuralState(
+        train_state=init_train_state(key, lambda k: build_network(config, k), config.q_learning),
+        pool=EmbeddingPool(
+            features=jnp.zeros((capacity, length, N_FEATURES)),
+            valid=jnp.zeros((capacity, length), bool),
+            active=jnp.zeros(capacity, bool),
+        ),
+        memory=Memory(
+            features=jnp.zeros((train_episodes, length, N_FEATURES)),
+            actions=jnp.zeros((train_episodes, length), jnp.int32),
+            rewards=jnp.zeros((train_episodes, length)),
+            mask=jnp.zeros((train_episodes, length), bool),
+            done=jnp.zeros((train_episodes, length), bool),
+        ),
+        presses=jnp.zeros((N_ACTIVITIES, grid.n_temperatures, grid.n_humidities, N_SHS_ACTIONS)),
+        episodes=jnp.int32(0),
+    )
+
+
+def settled_features(home: HomeConfig, record) -> jax.Array:
+    """The features (S, 5) of what the occupant settled on in an episode's records (S,), with
+    the SHS's action feature set to ``none``.
+
+    [choice] Without the SHS's actions: an applied SHS's moves at test would otherwise make every
+    test episode look unlike the shadow ones."""
+    return encode_step(
+        record.activity, record.temperature, record.humidity, record.occupant_action, SHS_NONE,
+        home.grid,
+    )  # fmt: skip
+
+
+def _episode_presses(record, shape) -> jax.Array:
+    """What the occupant pressed (as an SHS action; ``none`` when not setting TH) at each
+    (activity, T, H) where it acted, counted over the episode's records (S,)."""
+    pressed = jnp.where(record.occupant_action >= 2, record.occupant_action - 2, SHS_NONE)
+    here = (record.activity, record.temperature_index, record.humidity_index, pressed)
+    return jnp.zeros(shape).at[here].add(record.active)
+
+
+def make_neural_shs(config: NeuralShsConfig, home: HomeConfig, train_episodes: int) -> Shs:
+    """A neural SHS (``bayes_home.shs``) whose replay memory holds ``train_episodes`` episodes."""
+    temperatures = jnp.asarray(home.grid.temperatures, jnp.float32)
+    humidities = jnp.asarray(home.grid.humidities, jnp.float32)
+    q_learning = config.q_learning
+
+    def features_of(activity, temperature, humidity, occupant_action, shs_action):
+        return encode_step(activity, temperature, humidity, occupant_action, shs_action, home.grid)
+
+    def begin(state: NeuralState) -> NeuralEpisode:
+        cache = state.train_state.online.init_cache()
+        none = jnp.int32(SHS_NONE)
+        return NeuralEpisode(cache, jnp.int32(0), jnp.int32(0), none, jnp.zeros(N_FEATURES))
+
+    def act(key, state: NeuralState, episode: NeuralEpisode, obs: Observation, epsilon):
+        x = features_of(
+            obs.activity, temperatures[obs.temperature_index], humidities[obs.humidity_index],
+            episode.last_occupant, episode.last_shs,
+        )  # fmt: skip
+        cache, q_values = state.train_state.online.step(episode.cache, episode.position, x)
+        action = epsilon_greedy(key, q_values, epsilon)
+        sure = action_margin_met(q_values, action, config.action_margin) & press_share_met(
+            state.presses, obs, action, config.press_share
+        )
+        return episode._replace(cache=cache, features=x), Proposal(action, sure)
+
+    def observe(state: NeuralState, episode: NeuralEpisode, step: Step):
+        episode = episode._replace(
+            position=episode.position + 1,
+            last_occupant=step.record.occupant_action,
+            last_shs=step.action,
+        )
+        return episode, episode.features
+
+    def learn(key, state: NeuralState, episode: Batch):
+        """Store the episode in the replay memory and take the Adam steps."""
+        index = state.episodes
+        memory = jax.tree.map(lambda stored, new: stored.at[index].set(new), state.memory,
+                              Memory(*episode))  # fmt: skip
+
+        def update(train_state, key_batch):
+            replayed = jax.random.randint(key_batch, (config.batch_episodes - 1,), 0, index + 1)
+            batch = jax.tree.map(
+                lambda new, stored: jnp.concatenate([new[None], stored[replayed]]),
+                episode,
+                Batch(*memory),
+            )
+            return train_step(train_state, batch, q_learning)
+
+        train_state, losses = jax.lax.scan(
+            update, state.train_state, jax.random.split(key, config.updates_per_episode)
+        )
+        return state._replace(train_state=train_state, memory=memory, episodes=index + 1), losses
+
+    def end_episode(key, state: NeuralState, episode, played: PlayedEpisode, learning: bool):
+        steps, record = played.steps, played.steps.record
+        valid = record.valid & record.active
+        settled = settled_features(home, record)
+        decision = identify_episode(config, state.train_state.online, state.pool, settled, valid)
+        entry, loss = jnp.int32(-1), jnp.float32(jnp.nan)  # the pool is frozen at test
+        if learning:
+            presses = state.presses + _episode_presses(record, state.presses.shape)
+            pool, entry = store_episode(state.pool, decision, settled, valid)
+            ends = record.active & ~jnp.roll(record.active, -1).at[-1].set(False)
+            batch = Batch(played.traces, steps.action, steps.shs_reward, record.active, ends)
+            state, losses = learn(key, state._replace(pool=pool, presses=presses), batch)
+            loss = losses.mean()
+        totals = episode_totals(record)
+        log = NeuralEpisodeLog(
+            phase=played.phase,
+            occupant=played.occupant,
+            identified=jnp.where(decision.is_new, -1, decision.closest).astype(jnp.int32),
+            closest=decision.closest,
+            updated_entry=entry,
+            declared_new=decision.is_new,
+            novelty_score=decision.score,
+            loss=loss,
+            **totals._asdict(),
+        )
+        return state, log
+
+    return Shs(
+        init=lambda key: _init_state(config, home, train_episodes, key),
+        begin=begin,
+        act=act,
+        observe=observe,
+        end_episode=end_episode,
+        exploration=lambda index, episodes: exploration_rate(q_learning, index, episodes),
+        test_epsilon=config.test_epsilon,
+        shadow_training=config.shadow_training,
+        learns_at_test=False,
+        yield_on_override=config.yield_on_override,
+        random_init=True,
+        random_learning=True,
+    )
+
+
 def run_neural_shs(
     key: jax.Array,
     home_params: HomeParams,
@@ -290,103 +376,14 @@ def run_neural_shs(
     config: NeuralShsConfig,
     train_episodes: int = 175,
     test_episodes: int = 50,
-) -> NeuralResult:
-    """Train a neural SHS with frozen occupants, then test it (SPEC §8 B and C).
+) -> ProtocolResult:
+    """Train a neural SHS with frozen occupants, then test it (SPEC §8 B and C): the protocol of
+    ``bayes_home.shs`` with ``make_neural_shs``; the result's ``state`` is a ``NeuralState``.
 
     Training: ``train_episodes`` episodes (paper: 175), a random occupant each, the SHS in shadow
     mode (unless ``config.shadow_training`` is False), ε decaying to ε_min; after each episode the
     pool is updated and the network learns. Test: ``test_episodes`` per occupant in a random
-    order, SHS applied, network and pool frozen. jit with ``home``, ``config`` and the episode
-    counts static; vmap over ``key`` and ``home_params`` to run many seeds.
+    order, SHS applied, network and pool frozen.
     """
-    n_occupants = home_params.pmv.shape[0]
-    q_learning = config.q_learning
-    play_training = _episode_player(config, home, applied=not config.shadow_training)
-    play_test = _episode_player(config, home, applied=True)
-    key_network, key_train, key_test, key_who, key_order = jax.random.split(key, 5)
-    who, order = shs_protocol(key_who, key_order, n_occupants, train_episodes, test_episodes)
-    length = home.max_steps
-
-    state = init_train_state(key_network, lambda k: build_network(config, k), q_learning)
-    pool = EmbeddingPool(
-        features=jnp.zeros((config.capacity, length, N_FEATURES)),
-        valid=jnp.zeros((config.capacity, length), bool),
-        active=jnp.zeros(config.capacity, bool),
-    )
-    memory = Memory(
-        features=jnp.zeros((train_episodes, length, N_FEATURES)),
-        actions=jnp.zeros((train_episodes, length), jnp.int32),
-        rewards=jnp.zeros((train_episodes, length)),
-        mask=jnp.zeros((train_episodes, length), bool),
-        done=jnp.zeros((train_episodes, length), bool),
-    )
-
-    def log_of(phase, occupant, decision, entry, loss, totals):
-        occupant_reward, th_steps, shs_reward, shs_moves = totals
-        return NeuralEpisodeLog(
-            phase=jnp.int32(phase),
-            occupant=jnp.asarray(occupant, jnp.int32),
-            identified=jnp.where(decision.is_new, -1, decision.closest).astype(jnp.int32),
-            closest=decision.closest,
-            updated_entry=entry,
-            declared_new=decision.is_new,
-            novelty_score=decision.score,
-            loss=loss,
-            occupant_reward=occupant_reward,
-            th_steps=th_steps,
-            shs_reward=shs_reward,
-            shs_moves=shs_moves,
-        )
-
-    def train_episode(carry, inputs):
-        state, pool, memory, presses = carry
-        key, index, occupant = inputs
-        key_play, key_replay = jax.random.split(key)
-        epsilon = exploration_rate(q_learning, index, train_episodes)
-        episode, settled, valid, totals, episode_presses = play_training(
-            key_play, state.online, home_params, occupant, epsilon, presses
-        )
-        presses = presses + episode_presses
-        decision = _identify(config, state.online, pool, settled, valid)
-        pool, entry = _pool_update(pool, decision, settled, valid)
-        memory = jax.tree.map(
-            lambda stored, new: stored.at[index].set(new), memory, Memory(*episode)
-        )
-
-        def update(state, key_batch):
-            replayed = jax.random.randint(key_batch, (config.batch_episodes - 1,), 0, index + 1)
-            batch = jax.tree.map(
-                lambda new, stored: jnp.concatenate([new[None], stored[replayed]]),
-                episode,
-                Batch(*memory),
-            )
-            return train_step(state, batch, q_learning)
-
-        state, losses = jax.lax.scan(
-            update, state, jax.random.split(key_replay, config.updates_per_episode)
-        )
-        log = log_of(0, occupant, decision, entry, losses.mean(), totals)
-        return (state, pool, memory, presses), log
-
-    def test_episode(carry, inputs):
-        state, pool, presses = carry
-        key, occupant = inputs
-        _, settled, valid, totals, _ = play_test(
-            key, state.online, home_params, occupant, config.test_epsilon, presses
-        )
-        decision = _identify(config, state.online, pool, settled, valid)
-        nothing_updated = jnp.int32(-1)  # the pool is frozen at test
-        return carry, log_of(1, occupant, decision, nothing_updated, jnp.float32(jnp.nan), totals)
-
-    grid = home.grid
-    no_presses = jnp.zeros((N_ACTIVITIES, grid.n_temperatures, grid.n_humidities, N_SHS_ACTIONS))
-    (state, pool, _, presses), train_log = jax.lax.scan(
-        train_episode,
-        (state, pool, memory, no_presses),
-        (jax.random.split(key_train, train_episodes), jnp.arange(train_episodes), who),
-    )
-    _, test_log = jax.lax.scan(
-        test_episode, (state, pool, presses), (jax.random.split(key_test, order.shape[0]), order)
-    )
-    log = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), train_log, test_log)
-    return NeuralResult(log=log, train_state=state, pool=pool, presses=presses)
+    shs = make_neural_shs(config, home, train_episodes)
+    return run_protocol(shs, key, home_params, home, train_episodes, test_episodes)

@@ -7,8 +7,6 @@ networks learn next to nothing, which the gate tests lean on (their Q-values dif
 than 1), so these tests check the plumbing and the rules, not how well the SHS does.
 """
 
-from functools import partial
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -18,14 +16,16 @@ from bayes_home.baselines import LstmQNetwork, TransformerQNetwork
 from bayes_home.baselines.controller import (
     EmbeddingPool,
     NeuralShsConfig,
-    _episode_player,
-    _identify,
-    _pool_update,
     build_network,
+    identify_episode,
+    make_neural_shs,
     run_neural_shs,
+    settled_features,
+    store_episode,
 )
 from bayes_home.config import HomeConfig
-from bayes_home.home import OCCUPANT_ACTIONS, SHS_ACTIONS, SHS_NONE, undoes_shs_action
+from bayes_home.home import OCCUPANT_ACTIONS, SHS_ACTIONS, SHS_NONE
+from bayes_home.shs import episode_totals, plan_protocol, play_episode, undoes_shs_action
 from inference.novelty import NoveltyDecision
 
 HOME = HomeConfig(max_steps=40)  # short timer: fast episodes, still a few TH settings each
@@ -43,29 +43,36 @@ STEP_ATOL = 1e-5
 
 def run_config(network: str, **overrides) -> NeuralShsConfig:
     """The end-to-end runs' SHS: small pool and updates (fast); at test, random actions gated by
-    confidence 1 (act only if Q(a) − Q(none) ≥ 1)."""
+    a margin of 1 (act only if Q(a) − Q(none) ≥ 1) and presses seen at every step there."""
     settings = dict(
         network=network,
         capacity=3,  # 2 occupants + one spare slot
         batch_episodes=2,
         updates_per_episode=1,
-        confidence=1.0,
+        action_margin=1.0,
+        press_share=1.0,
         test_epsilon=1.0,
     )
     return NeuralShsConfig(**(settings | overrides))
 
 
-def applied_player(config: NeuralShsConfig):
-    """jit(vmap) of an applied episode over (key, occupant); the network, params, ε and the
-    occupants' press counts shared."""
-    play = _episode_player(config, HOME, applied=True)
-    return jax.jit(jax.vmap(play, in_axes=(0, None, None, 0, None, None)))
+def applied_player(config: NeuralShsConfig, network, presses):
+    """``play(keys, params, occupants, epsilon) -> (steps, features)``: applied episodes of the
+    SHS with ``network`` and the occupants' ``presses`` (3, nT, nH, 5), vmapped over (key,
+    occupant)."""
+    shs = make_neural_shs(config, HOME, TRAIN_EPISODES)
+    state = shs.init(jax.random.key(0))
+    state = state._replace(
+        train_state=state.train_state._replace(online=network), presses=jnp.asarray(presses)
+    )
+    play = jax.vmap(play_episode(shs, HOME, applied=True), in_axes=(0, None, None, 0, None))
 
+    @jax.jit
+    def run(keys, params, occupants, epsilon):
+        _, steps, features = play(keys, state, params, occupants, epsilon)
+        return steps, features
 
-def no_presses():
-    """Press counts of a controller that has seen nothing: (3, nT, nH, 5) zeros."""
-    grid = HOME.grid
-    return jnp.zeros((3, grid.n_temperatures, grid.n_humidities, len(SHS_ACTIONS)))
+    return run
 
 
 def decoded_occupant_actions(settled) -> np.ndarray:
@@ -161,7 +168,8 @@ def test_lstm_step_embeddings_repeat_over_masked_steps(networks, rng):
         ("batch_episodes", 0),
         ("updates_per_episode", 0),
         ("embedding_samples", "x"),
-        ("confidence", 1.5),
+        ("action_margin", 1.5),
+        ("press_share", -0.1),
         ("test_epsilon", -0.1),
     ],
 )
@@ -184,18 +192,6 @@ def test_run_rejects_empty_phases(params, train_episodes, test_episodes):
         run_neural_shs(
             jax.random.key(SEED), params, HOME, run_config("lstm"), train_episodes, test_episodes
         )
-
-
-def test_undoes_shs_action_table():
-    shs = jnp.arange(len(SHS_ACTIONS))[:, None]
-    occupant = jnp.arange(len(OCCUPANT_ACTIONS))[None, :]
-    expected = np.zeros((len(SHS_ACTIONS), len(OCCUPANT_ACTIONS)), bool)
-    for shs_move, occupant_move in [
-        ("incT", "decT"), ("decT", "incT"), ("incH", "decH"), ("decH", "incH")
-    ]:  # fmt: skip
-        expected[SHS_ACTIONS.index(shs_move), OCCUPANT_ACTIONS.index(occupant_move)] = True
-    # same moves (incT, incT), other primitives and "none" are never an undo
-    np.testing.assert_array_equal(undoes_shs_action(shs, occupant), expected)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -226,7 +222,7 @@ def test_pool_update(active, is_new, closest, entry):
     settled = jnp.full((POOL_STEPS, 5), -1.0)
     valid = jnp.array([True, False, False, True])
     decision = NoveltyDecision(jnp.bool_(is_new), jnp.float32(2.0), jnp.int32(closest))
-    updated, updated_entry = _pool_update(pool, decision, settled, valid)
+    updated, updated_entry = store_episode(pool, decision, settled, valid)
     assert int(updated_entry) == entry
     others = np.arange(3) != entry
     np.testing.assert_array_equal(updated.features[entry], settled)
@@ -253,24 +249,26 @@ def run(request, params):
 
 @pytest.fixture(scope="module")
 def replayed(run, params):
-    """The test phase played again outside ``run_neural_shs`` (its key layout and occupant order)
-    with the final network and pool: (occupants, episodes, totals, decisions)."""
+    """The test phase played again outside ``run_neural_shs`` (the protocol's plan) with the
+    final network, pool and press counts: (occupants, steps, features, totals, decisions)."""
     config, result, _ = run
-    _, _, key_test, _, key_order = jax.random.split(jax.random.key(SEED), 5)
-    order = jax.random.permutation(key_order, jnp.repeat(jnp.arange(N_OCCUPANTS), TEST_EPISODES))
-    network = result.train_state.online
-    play = applied_player(config)
-    episodes, settled, valid, totals, _ = play(
-        jax.random.split(key_test, order.shape[0]),
-        network,
-        params,
-        order,
-        config.test_epsilon,
-        result.presses,
-    )
-    identify = jax.jit(jax.vmap(partial(_identify, config), in_axes=(None, None, 0, 0)))
-    decisions = identify(network, result.pool, settled, valid)
-    return np.asarray(order), episodes, jax.tree.map(np.asarray, totals), decisions
+    shs = make_neural_shs(config, HOME, TRAIN_EPISODES)
+    plan = plan_protocol(shs, jax.random.key(SEED), N_OCCUPANTS, TRAIN_EPISODES, TEST_EPISODES)
+    network = result.state.train_state.online
+    play = applied_player(config, network, result.state.presses)
+    steps, features = play(plan.test_keys, params, plan.test_occupants, config.test_epsilon)
+    record = steps.record
+
+    @jax.jit
+    def identify(record):
+        settled = jax.vmap(lambda r: settled_features(HOME, r))(record)
+        valid = record.valid & record.active
+        decide = jax.vmap(lambda f, v: identify_episode(config, network, result.state.pool, f, v))
+        return decide(settled, valid)
+
+    totals = jax.tree.map(np.asarray, jax.vmap(episode_totals)(record))
+    occupants = np.asarray(plan.test_occupants)
+    return occupants, steps, features, totals, identify(record)
 
 
 def test_log_shapes_and_phases(run):
@@ -316,14 +314,14 @@ def test_training_fills_the_pool_by_the_rule(run):
             expected_entry = log.closest[k]
         assert log.updated_entry[k] == expected_entry, k
         in_use = in_use if expected_entry in in_use else [*in_use, expected_entry]
-    active = np.asarray(result.pool.active)
+    active = np.asarray(result.state.pool.active)
     np.testing.assert_array_equal(np.flatnonzero(active), sorted(in_use))
 
 
 def test_test_phase_identifies_among_the_trained_entries(run):
     _, result, log = run
     testing = log.phase == 1
-    known = set(np.flatnonzero(np.asarray(result.pool.active)))
+    known = set(np.flatnonzero(np.asarray(result.state.pool.active)))
     assert set(log.identified[testing]) <= known | {-1}
     assert set(log.closest[testing]) <= known
     assert np.all(log.updated_entry[testing] == -1)  # the pool is frozen at test
@@ -331,7 +329,7 @@ def test_test_phase_identifies_among_the_trained_entries(run):
 
 def test_test_phase_uses_the_final_network_and_an_unchanged_pool(run, replayed):
     _, _, log = run
-    order, _, totals, decisions = replayed
+    order, _, _, totals, decisions = replayed
     testing = log.phase == 1
     np.testing.assert_array_equal(log.occupant[testing], order)
     occupant_reward, th_steps, shs_reward, shs_moves = totals
@@ -346,13 +344,13 @@ def test_test_phase_uses_the_final_network_and_an_unchanged_pool(run, replayed):
     np.testing.assert_allclose(log.novelty_score[testing], decisions.score, atol=1e-5)
 
 
-def test_confidence_one_never_acts_on_small_q_margins(run, replayed):
+def test_margin_one_never_acts_on_small_q_margins(run, replayed):
     config, result, log = run
-    assert config.confidence == 1.0 and config.test_epsilon == 1.0  # random actions, gated
-    _, episodes, _, _ = replayed
-    q_values = np.asarray(jax.vmap(result.train_state.online)(episodes.features).q_values)
+    assert config.action_margin == 1.0 and config.test_epsilon == 1.0  # random actions, gated
+    _, steps, features, _, _ = replayed
+    q_values = np.asarray(jax.vmap(result.state.train_state.online)(features).q_values)
     margins = q_values - q_values[..., SHS_NONE : SHS_NONE + 1]
-    assert margins[np.asarray(episodes.mask)].max() < 1.0  # precondition: a barely trained net
+    assert margins[np.asarray(steps.record.active)].max() < 1.0  # precondition: barely trained
     np.testing.assert_array_equal(log.shs_moves[log.phase == 1], 0)
 
 
@@ -378,51 +376,57 @@ def test_vmap_over_keys_equals_separate_calls(params):
 
 
 # ----------------------------------------------------------------------------------------------
-# The applied SHS: the confidence gate and yielding to the occupant
+# The applied SHS: the margin and press-share gates, yielding to the occupant
 
 
-GATE_CONFIDENCE = 0.55  # threshold 2·0.55 − 1 = 0.1 splits a fresh Transformer's margins (0-0.5)
+GATE_MARGIN = 0.1  # splits a fresh Transformer's margins (0-0.5)
 GATE_KEYS = 4  # episodes per gate check
+
+
+def no_presses():
+    """Press counts of a controller that has seen nothing: (3, nT, nH, 5) zeros."""
+    grid = HOME.grid
+    return np.zeros((3, grid.n_temperatures, grid.n_humidities, len(SHS_ACTIONS)), np.float32)
 
 
 def test_applied_shs_acts_only_when_the_q_margin_clears_the_threshold(params):
     config = NeuralShsConfig(
         network="transformer",
-        confidence=GATE_CONFIDENCE,
+        action_margin=GATE_MARGIN,
         yield_on_override=False,
-        press_evidence=False,  # the Q-margin alone
+        press_share=0.0,  # the Q-margin alone
     )
     network = build_network(config, jax.random.key(5))
     occupants = jnp.arange(GATE_KEYS) % N_OCCUPANTS
     keys = jax.random.split(jax.random.key(SEED + 2), GATE_KEYS)
-    episodes, _, _, totals, _ = applied_player(config)(
-        keys, network, params, occupants, 0.0, no_presses()
-    )
-    active, actions = np.asarray(episodes.mask), np.asarray(episodes.actions)
-    greedy, margin = greedy_margin(network, episodes.features)
-    threshold = 2 * GATE_CONFIDENCE - 1
+    steps, features = applied_player(config, network, no_presses())(keys, params, occupants, 0.0)
+    active, actions = np.asarray(steps.record.active), np.asarray(steps.action)
+    greedy, margin = greedy_margin(network, features)
     # no margin so close to the threshold that float32 stepping could fall on the other side
-    assert (np.abs(margin - threshold)[active] > 10 * STEP_ATOL).all()
-    expected = np.where(margin >= threshold, greedy, SHS_NONE)  # greedy (ε = 0), gated
+    assert (np.abs(margin - GATE_MARGIN)[active] > 10 * STEP_ATOL).all()
+    expected = np.where(margin >= GATE_MARGIN, greedy, SHS_NONE)  # greedy (ε = 0), gated
     np.testing.assert_array_equal(actions[active], expected[active])
     proposed = active & (greedy != SHS_NONE)
-    assert (margin[proposed] >= threshold).any() and (margin[proposed] < threshold).any()
-    np.testing.assert_array_equal(totals[3], ((actions != SHS_NONE) & active).sum(1))
+    assert (margin[proposed] >= GATE_MARGIN).any() and (margin[proposed] < GATE_MARGIN).any()
+    np.testing.assert_array_equal(np.asarray(steps.record.shs_action), actions)
 
 
 def test_applied_shs_yields_once_the_occupant_undoes_a_move(params):
-    config = NeuralShsConfig(network="lstm", confidence=0.0)  # gates open: margins ≥ −1, share ≥ 0
+    config = NeuralShsConfig(network="lstm", action_margin=-1.0, press_share=0.0)  # gates open
     network = build_network(config, jax.random.key(6))
     occupants = jnp.arange(GATE_KEYS) % N_OCCUPANTS
     keys = jax.random.split(jax.random.key(SEED + 3), GATE_KEYS)
-    episodes, settled, _, totals, _ = applied_player(config)(
-        keys, network, params, occupants, 1.0, no_presses()
-    )
-    active, actions = np.asarray(episodes.mask), np.asarray(episodes.actions)
-    occupant_action = decoded_occupant_actions(settled)
+    steps, _ = applied_player(config, network, no_presses())(keys, params, occupants, 1.0)
+    record = steps.record
+    active, actions = np.asarray(record.active), np.asarray(steps.action)
     # the settled features carry what the occupant did, never the SHS's action
-    np.testing.assert_array_equal(np.asarray(settled)[..., 4][active], 1.0)  # `none`, scaled
-    assert np.asarray(totals[3]).sum() > 0  # random actions (ε = 1) through an open gate
+    settled = np.asarray(jax.vmap(lambda r: settled_features(HOME, r))(record))
+    np.testing.assert_array_equal(settled[..., 4][active], 1.0)  # `none`, scaled
+    occupant_action = decoded_occupant_actions(settled)
+    np.testing.assert_array_equal(
+        occupant_action[active], np.asarray(record.occupant_action)[active]
+    )
+    assert ((actions != SHS_NONE) & active).sum() > 0  # random actions (ε = 1) through open gates
     undone = np.asarray(undoes_shs_action(actions, occupant_action)) & active
     assert undone.any()  # the occupant did undo a move somewhere
     for episode in np.flatnonzero(undone.any(1)):
@@ -432,22 +436,21 @@ def test_applied_shs_yields_once_the_occupant_undoes_a_move(params):
 
 def test_applied_shs_needs_evidence_of_the_press_where_it_acts(params):
     # The margin test's setting, where the Q-margin alone lets moves through: without any
-    # recorded press at a state, the press-evidence rule lets none through.
-    config = NeuralShsConfig(network="transformer", confidence=GATE_CONFIDENCE)
+    # recorded press at a state, the press-share rule lets none through.
+    config = NeuralShsConfig(network="transformer", action_margin=GATE_MARGIN, press_share=0.55)
     network = build_network(config, jax.random.key(5))
     occupants = jnp.arange(GATE_KEYS) % N_OCCUPANTS
     keys = jax.random.split(jax.random.key(SEED + 2), GATE_KEYS)
-    play = applied_player(config)
-    _, _, _, totals, _ = play(keys, network, params, occupants, 0.0, no_presses())
-    assert np.asarray(totals[3]).sum() == 0
+    steps, _ = applied_player(config, network, no_presses())(keys, params, occupants, 0.0)
+    assert (np.asarray(steps.action) == SHS_NONE).all()
     # Every button pressed equally often everywhere: no share reaches 0.55 either.
-    _, _, _, totals, _ = play(keys, network, params, occupants, 0.0, no_presses() + 1.0)
-    assert np.asarray(totals[3]).sum() == 0
+    steps, _ = applied_player(config, network, no_presses() + 1.0)(keys, params, occupants, 0.0)
+    assert (np.asarray(steps.action) == SHS_NONE).all()
 
 
 def test_press_counts_record_what_the_occupant_pressed(run):
     config, result, log = run
-    presses = np.asarray(result.presses)
+    presses = np.asarray(result.state.presses)
     training = log.phase == 0
     # one count per real training step: TH presses plus steps without one (`none`)
     assert presses.sum() > 0 and presses.min() >= 0

@@ -11,17 +11,8 @@ import pytest
 
 from bayes_home.comfort import pmv_ppd
 from bayes_home.config import HomeConfig, OccupantSpec, TrainingConfig
-from bayes_home.home import (
-    OCCUPANT_ACTIONS,
-    SHS_ACTIONS,
-    SHS_NONE,
-    Experience,
-    OccupantTables,
-    home_params,
-    initial_tables,
-    make_home,
-    sure_of_action,
-)
+from bayes_home.home import OCCUPANT_ACTIONS, SHS_ACTIONS, SHS_NONE, home_params, make_home
+from bayes_home.policy import Experience, OccupantTables, initial_tables
 
 HOME = HomeConfig()
 SHADOW_HOME = HomeConfig(shs_applied=False)
@@ -502,12 +493,3 @@ def test_a_step_that_is_not_live_teaches_nothing():
     before, after = learn_repeatedly(experience)
     assert changed_entries(before, after) == {"root": 0, "activity": 0, "setting": 0}
 
-
-def test_sure_of_action_asks_for_a_margin_over_none():
-    q = jnp.array([-0.1, -1.0, -1.0, -1.0, -0.95])  # incT beats none by 0.85
-    incT, decT = SHS_ACTIONS.index("incT"), SHS_ACTIONS.index("decT")
-    assert bool(sure_of_action(q, incT, 0.9))  # needs 2·0.9 − 1 = 0.8
-    assert not bool(sure_of_action(q, incT, 0.95))  # needs 0.9
-    assert not bool(sure_of_action(q, decT, 0.5))  # decT is worse than none: margin −0.05 < 0
-    assert bool(sure_of_action(q, decT, 0.0))  # confidence 0 needs only −1: any action
-    assert bool(sure_of_action(q, SHS_NONE, 1.0))  # leaving TH alone is always safe

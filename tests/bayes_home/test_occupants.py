@@ -56,7 +56,8 @@ def test_episode_metrics_count_reward_th_steps_and_length():
     reward = np.array([[2.0, -1, -1, 3, 0, 0, 0, 0], [-1, 5, 0, 0, 0, 0, 0, -2]])
     records = StepRecord(
         active=active, occupant=None, activity=None, temperature=None, humidity=None,
-        occupant_action=None, shs_action=None, valid=valid, reward=reward, shs_reward=None,
+        temperature_index=None, humidity_index=None, occupant_action=None, shs_action=None,
+        valid=valid, reward=reward, shs_reward=None,
     )  # fmt: skip
     metrics = episode_metrics(records)
     np.testing.assert_array_equal(metrics.reward, [3.0, 2.0])

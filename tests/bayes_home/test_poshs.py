@@ -21,12 +21,13 @@ from bayes_home.occupants import make_rollout, train_occupants
 from bayes_home.poshs import (
     PoolState,
     PoshsConfig,
-    _make_episode,
     init_pool,
+    make_poshs,
     parameter_count,
     q_update,
     run_poshs,
 )
+from bayes_home.shs import plan_protocol, run_episode
 from models import STD_FLOOR
 
 HOME = HomeConfig(max_steps=60)  # short timer: small compiled functions, one activity unobserved
@@ -100,10 +101,16 @@ def params():
     return train_occupants(0, config).params()
 
 
+def shadow_episode_of(config: PoshsConfig):
+    """A compiled training episode of the protocol (SHS scored, not applied, learning):
+    ``(key, pool, params, occupant, epsilon) -> (pool, log)``."""
+    return jax.jit(run_episode(make_poshs(config, HOME), HOME, False, learning=True, phase=0))
+
+
 @pytest.fixture(scope="module")
 def shadow_episode():
-    """One compiled training episode (SHS scored, not applied), shared by every pool test."""
-    return jax.jit(_make_episode(CONFIG, HOME, applied=False))
+    """One compiled training episode, shared by every pool test."""
+    return shadow_episode_of(CONFIG)
 
 
 @pytest.fixture(scope="module")
@@ -225,8 +232,8 @@ def test_init_pool_is_empty(representation, n_activities):
         ("discount", -0.1),
         ("epsilon_min", -0.01),
         ("test_epsilon", 1.5),
-        ("confidence", 1.01),
-        ("action_confidence", -0.1),
+        ("belief_threshold", 1.01),
+        ("action_margin", -1.1),
         ("moving_average", 2.0),
     ],
 )
@@ -283,7 +290,7 @@ def test_known_occupant_updates_its_entry_by_moving_average(shadow_episode, para
     pool = _pool(mean, std, [True, True, False], [4, 2, 0])
     if weight != CONFIG.moving_average:
         config = dataclasses.replace(CONFIG, moving_average=weight)
-        shadow_episode = jax.jit(_make_episode(config, HOME, applied=False))
+        shadow_episode = shadow_episode_of(config)
     updated, log = _run_shadow(shadow_episode, params, pool)
     assert log.jsd_score < CONFIG.tau  # precondition: the stored entry is close enough
     assert not log.declared_new and log.updated_entry == 0 and log.identified == 0
@@ -360,18 +367,18 @@ def test_full_pool_updates_the_closest_entry_instead(shadow_episode, params, sol
 
 def _applied_episode(**overrides):
     config = dataclasses.replace(CONFIG, **overrides)
-    return jax.jit(_make_episode(config, HOME, applied=True, learning=False))
+    return jax.jit(run_episode(make_poshs(config, HOME), HOME, True, learning=False, phase=1))
 
 
 @pytest.fixture(scope="module")
 def certain_only():
     """Applied SHS that acts only on a belief of exactly 1 and never yields."""
-    return _applied_episode(confidence=1.0, yield_on_override=False)
+    return _applied_episode(belief_threshold=1.0, yield_on_override=False)
 
 
 @pytest.fixture(scope="module")
 def certain_yielding():
-    return _applied_episode(confidence=1.0, yield_on_override=True)
+    return _applied_episode(belief_threshold=1.0, yield_on_override=True)
 
 
 def _decrease_temperature_pool(solo_moments, active):
@@ -407,7 +414,7 @@ def test_confidence_one_acts_only_on_a_certain_belief(certain_only, params, solo
 
 def test_a_move_the_q_values_are_unsure_of_is_not_applied(certain_only, params, solo):
     pool = _decrease_temperature_pool(solo[2], [True, True, False])
-    # decT beats none by 0.5 only: below 2·0.9 − 1 = 0.8 (PoshsConfig.action_confidence).
+    # decT beats none by 0.5 only: below PoshsConfig.action_margin = 0.8.
     unsure = pool._replace(q=jnp.where(pool.q == 0.0, -0.5, pool.q))
     _, log = certain_only(jax.random.key(SEED), unsure, params, 0, 0.0)
     assert np.all(np.asarray(log.shs_action) == SHS_NONE)
@@ -517,7 +524,7 @@ def test_applied_test_phase_acts_only_when_confident_and_yields(result):
         start[known] = 1.0 / len(known)
         gate = np.concatenate([start[None], log.belief[episode][:-1]]).max(-1)
         action = log.shs_action[episode]
-        assert np.all(action[gate < CONFIG.confidence] == SHS_NONE), episode
+        assert np.all(action[gate < CONFIG.belief_threshold] == SHS_NONE), episode
         override = _overrides(log.shs_action[episode], log.occupant_action[episode])
         if override.any():
             assert np.all(action[np.argmax(override) + 1 :] == SHS_NONE), episode
@@ -526,10 +533,10 @@ def test_applied_test_phase_acts_only_when_confident_and_yields(result):
 def test_learn_at_test_false_keeps_the_trained_pool(result, shadow_episode, params):
     log, final = result
     assert final.seen.sum() == TRAIN_EPISODES  # no test episode was counted
-    # Rebuild the training phase episode by episode (run_poshs's key layout and ε schedule).
-    key_train = jax.random.split(jax.random.key(SEED), 4)[0]
+    # Rebuild the training phase episode by episode (the protocol's plan and ε schedule).
+    plan = plan_protocol(make_poshs(CONFIG, HOME), jax.random.key(SEED), 2, TRAIN_EPISODES, 1)
     pool = init_pool(CONFIG, HOME)
-    for x, key in enumerate(jax.random.split(key_train, TRAIN_EPISODES)):
+    for x, key in enumerate(plan.train_keys):
         epsilon = max(CONFIG.epsilon_min, np.exp(-CONFIG.epsilon_decay * x / TRAIN_EPISODES))
         pool, episode_log = shadow_episode(key, pool, params, log.occupant[x], epsilon)
         assert episode_log.updated_entry == log.updated_entry[x], x
@@ -556,11 +563,11 @@ def test_vmap_over_keys_equals_separate_calls(run_jit, params, result):
                 np.testing.assert_allclose(batched, value, atol=1e-4, err_msg=name)
             else:
                 np.testing.assert_array_equal(batched, value, err_msg=name)
-        np.testing.assert_allclose(together.pool.q[i], np.asarray(alone.pool.q), atol=1e-5)
-        np.testing.assert_array_equal(together.pool.active[i], np.asarray(alone.pool.active))
+        np.testing.assert_allclose(together.state.q[i], np.asarray(alone.state.q), atol=1e-5)
+        np.testing.assert_array_equal(together.state.active[i], np.asarray(alone.state.active))
 
 
 def test_learn_at_test_true_goes_on_counting(run_jit, params):
     config = dataclasses.replace(CONFIG, learn_at_test=True)
     out = run_jit(jax.random.key(SEED), params, HOME, config, TRAIN_EPISODES, TEST_EPISODES)
-    assert int(out.pool.seen.sum()) == TRAIN_EPISODES + 2 * TEST_EPISODES
+    assert int(out.state.seen.sum()) == TRAIN_EPISODES + 2 * TEST_EPISODES

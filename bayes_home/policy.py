@@ -1,0 +1,171 @@
+"""The occupant's hierarchical Q-learning (SPEC §3): its tables, choices and updates.
+
+Three levels, each a tabular Q-learner with a leading occupant axis (``bayes_home.home`` runs
+them inside the home): the **root** chooses the next unfinished activity (state: the progress of
+all three; an SMDP learner over stints), the **activity level** chooses ``continue``, ``leave``
+or ``setTH`` in (k, t_k, T, H), and the **TH-setting option** chooses one of
+``incT, decT, incH, decH`` in (k, T, H). ``learn`` applies one step's ``Experience`` to all three.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bayes_home.config import ACTIVITY_LENGTH, N_ACTIVITIES, HomeConfig, TrainingConfig
+from bayes_home.schedules import activity_rewards, leave_costs
+
+__all__ = [
+    "ACTIVITY_ACTIONS",
+    "CONTINUE",
+    "LEAVE",
+    "N_TH_ACTIONS",
+    "SET_TH",
+    "Experience",
+    "OccupantTables",
+    "epsilon_greedy",
+    "initial_tables",
+    "learn",
+]
+
+ACTIVITY_ACTIONS = ("continue", "leave", "setTH")  # activity-level actions of the occupant
+CONTINUE, LEAVE, SET_TH = 0, 1, 2
+N_TH_ACTIONS = 4
+
+
+class OccupantTables(NamedTuple):
+    """Q-tables of the occupants, each with a leading occupant axis of size n."""
+
+    root: jax.Array  # (n, 41, 41, 41, 3): choose activity k given the progress of all three
+    activity: jax.Array  # (n, 3, 40, nT, nH, 3): continue, leave, setTH
+    setting: jax.Array  # (n, 3, nT, nH, 4): incT, decT, incH, decH
+
+
+class Experience(NamedTuple):
+    """What one step teaches the occupant: indices, reward and bootstrap points of each level."""
+
+    live: jax.Array  # bool, a real step (padding teaches nothing)
+    occupant: jax.Array
+    activity: jax.Array
+    progress: jax.Array  # t_k before the step
+    temperature_index: jax.Array  # TH at which the occupant acted
+    humidity_index: jax.Array
+    choice: jax.Array  # activity-level action
+    th_action: jax.Array  # option action (used when choice is setTH)
+    reward: jax.Array
+    next_progress: jax.Array  # t_k to bootstrap from (clamped to 39)
+    next_temperature_index: jax.Array
+    next_humidity_index: jax.Array
+    activity_over: jax.Array  # bool, leave or completion: terminal for the activity level
+    stint_start: jax.Array  # root state (progress of all three) when the stint began
+    stint_return: jax.Array  # discounted stint reward including this step
+    stint_discount: jax.Array  # γ_root ** stint length
+    root_progress: jax.Array  # progress of all three after the step
+    root_update: jax.Array  # bool, the stint ended (or the episode did): update the root
+
+
+def initial_tables(n_occupants: int, home: HomeConfig, training: TrainingConfig) -> OccupantTables:
+    """Q-tables at the start of training.
+
+    [choice] With ``training.optimistic_start`` the activity level starts from an upper bound of
+    its value: ``continue`` from the discounted sum of the activity's remaining rewards as if every
+    step were comfortable, ``setTH`` from that less one effort, ``leave`` from its exact (terminal)
+    value −c_k(t). Unvisited comfortable TH then looks as good as it truly is, so ε-greedy finds it
+    within the paper's 350 episodes; from zeros, reaching a TH six steps away by chance is too rare.
+    Root and TH-option tables start at zero.
+    """
+    n_t, n_h = home.grid.n_temperatures, home.grid.n_humidities
+    levels = ACTIVITY_LENGTH + 1
+    activity = np.zeros((N_ACTIVITIES, ACTIVITY_LENGTH, 3), np.float32)
+    if training.optimistic_start:
+        rewards = activity_rewards()
+        bound = np.zeros((N_ACTIVITIES, ACTIVITY_LENGTH + 1), np.float32)
+        for t in range(ACTIVITY_LENGTH - 1, -1, -1):
+            bound[:, t] = rewards[:, t] + training.discount_activity * bound[:, t + 1]
+        activity[..., CONTINUE] = bound[:, :-1]
+        activity[..., SET_TH] = training.discount_activity_setting * bound[:, :-1] - (
+            training.setting_effort
+        )
+        activity[..., LEAVE] = -leave_costs()
+    activity = np.broadcast_to(
+        activity[None, :, :, None, None, :],
+        (n_occupants, N_ACTIVITIES, ACTIVITY_LENGTH, n_t, n_h, 3),
+    )
+    return OccupantTables(
+        root=jnp.zeros((n_occupants, levels, levels, levels, N_ACTIVITIES)),
+        activity=jnp.asarray(activity),
+        setting=jnp.zeros((n_occupants, N_ACTIVITIES, n_t, n_h, N_TH_ACTIONS)),
+    )
+
+
+def epsilon_greedy(key, q, epsilon, allowed=None):
+    """ε-greedy over the allowed actions; ties among the best are broken uniformly at random.
+
+    With ``epsilon`` the Python number 0 (a frozen occupant) the choice is the plain argmax, ties
+    going to the lowest index: no random numbers are drawn, which keeps frozen rollouts fast.
+    """
+    allowed = jnp.ones(q.shape, bool) if allowed is None else allowed
+    masked = jnp.where(allowed, q, -jnp.inf)
+    if isinstance(epsilon, int | float) and epsilon == 0:
+        return jnp.argmax(masked)
+    key_explore, key_pick = jax.random.split(key)
+    best = allowed & (masked == masked.max())
+    explore = jax.random.uniform(key_explore) < epsilon
+    candidates = jnp.where(explore, allowed, best)
+    return jax.random.categorical(key_pick, jnp.where(candidates, 0.0, -jnp.inf))
+
+
+def _q_update(table, index, target, alpha):
+    """Tabular Q-learning update of one entry: Q ← Q + α (target − Q)."""
+    return table.at[index].add(alpha * (target - table[index]))
+
+
+def learn(training: TrainingConfig, tables: OccupantTables, e: Experience, pmv, alpha):
+    """Q-learning updates of all three levels from one step's experience."""
+    alpha = jnp.where(e.live, alpha, 0.0)  # padding steps change nothing
+    i, k, t = e.occupant, e.activity, e.progress
+    here = (i, k, t, e.temperature_index, e.humidity_index)
+    setting = e.choice == SET_TH
+    # Activity level: continue bootstraps from t + 1, setTH from the same t at the new TH.
+    next_value = tables.activity[
+        i, k, e.next_progress, e.next_temperature_index, e.next_humidity_index
+    ].max()
+    discount = jnp.where(setting, training.discount_activity_setting, training.discount_activity)
+    activity_target = e.reward + discount * jnp.where(e.activity_over, 0.0, next_value)
+    activity_table = _q_update(tables.activity, (*here, e.choice), activity_target, alpha)
+    # TH option: its cost (optionally shaped by the PMV improvement) plus the change of the
+    # activity level's value it brings about (its own state has no t).
+    pmv_gain = jnp.abs(pmv[i, k, e.temperature_index, e.humidity_index]) - jnp.abs(
+        pmv[i, k, e.next_temperature_index, e.next_humidity_index]
+    )
+    current_value = tables.activity[here].max()
+    setting_target = (
+        -training.setting_effort
+        + training.setting_shaping * pmv_gain
+        + training.discount_setting * (next_value - current_value)
+    )
+    setting_table = _q_update(
+        tables.setting,
+        (i, k, e.temperature_index, e.humidity_index, e.th_action),
+        setting_target,
+        jnp.where(setting, alpha, 0.0),
+    )
+    # Root (SMDP): when the stint ends, or the timer cuts it, the stint's return plus the
+    # discounted value of the best unfinished activity from the new progress.
+    progress = e.root_progress
+    unfinished = progress < ACTIVITY_LENGTH
+    root_next = tables.root[i, progress[0], progress[1], progress[2]]
+    root_next_value = jnp.where(
+        unfinished.any(), jnp.where(unfinished, root_next, -jnp.inf).max(), 0.0
+    )
+    start = e.stint_start
+    root_table = _q_update(
+        tables.root,
+        (i, start[0], start[1], start[2], k),
+        e.stint_return + e.stint_discount * root_next_value,
+        jnp.where(e.root_update, alpha, 0.0),
+    )
+    return OccupantTables(root_table, activity_table, setting_table)
