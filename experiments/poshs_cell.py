@@ -150,7 +150,7 @@ def run_poshs_cell(
     per_seed = [
         _score_seed(
             jax.tree.map(lambda a, s=s: a[s], log),
-            jax.tree.map(lambda a, s=s: a[s], result.pool),
+            jax.tree.map(lambda a, s=s: a[s], result.state),
             identification["entry_to_occupant"][s],
             n,
             poshs,

@@ -52,6 +52,8 @@ def hand_records() -> StepRecord:
         activity=np.array([[[0, 0, 2, 2]], [[1, 1, 1, 1]]]),
         temperature=np.array([[[20.0, 21.0, 24.0, 22.0]], [[18.0, 19.0, 19.0, 19.0]]]),
         humidity=np.array([[[50.0, 50.0, 40.0, 60.0]], [[50.0, 50.0, 55.0, 55.0]]]),
+        temperature_index=np.array([[[5, 6, 9, 7]], [[3, 4, 4, 4]]]),  # 15 °C + index
+        humidity_index=np.array([[[4, 4, 2, 6]], [[4, 4, 5, 5]]]),  # 30 %RH + 5 · index
         occupant_action=np.array([[[2, 0, 1, 0]], [[2, 0, 0, 0]]]),
         shs_action=np.array([[[4, 4, 0, 4]], [[4, 4, 4, 4]]]),
         valid=np.array([[[0, 1, 1, 1]], [[0, 1, 1, 0]]], bool),
