@@ -3,6 +3,9 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export JAX_PLATFORMS ?= cpu
+# make test runs the test files on this many processes (pytest-xdist; each file stays on one, so
+# its module fixtures are built once); TEST_WORKERS=0 runs them in this process.
+TEST_WORKERS ?= 2
 
 .PHONY: help demo test test-slow lint format bench clean
 
@@ -27,7 +30,7 @@ demo: $(STAMP)
 	$(VENV)/bin/bayes-home reproduce exp-a --occupant-counts 2 --seeds 3 --out runs
 
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -m slow

@@ -177,7 +177,8 @@ def run_exp_a_command(args: argparse.Namespace) -> int:
     from experiments.exp_a import DEFAULT_CONFIG, load_exp_a_config, run_exp_a
 
     config = load_exp_a_config(getattr(args, "config", None) or DEFAULT_CONFIG)
-    config = _overrides(args, config.restrict(occupants=args.occupant_counts, seeds=args.seeds))
+    config = config.restrict(occupant_counts=args.occupant_counts, seeds=args.seeds)
+    config = _overrides(args, config)
     run_exp_a(
         config,
         args.out,
@@ -206,7 +207,8 @@ def run_neural_command(args: argparse.Namespace) -> int:
                 f"{config_path}: neural.network = {config.network!r}, but "
                 f"reproduce {args.experiment} runs {args.network!r}"
             )
-    config = _overrides(args, config.restrict(occupants=args.occupant_counts, seeds=args.seeds))
+    config = config.restrict(occupant_counts=args.occupant_counts, seeds=args.seeds)
+    config = _overrides(args, config)
     run_neural_experiment(
         config,
         args.out,

@@ -13,7 +13,7 @@ TINY_TOML = """\
 seeds = 1
 [[variants]]
 name = "poshs"
-occupants = [2, 3]
+occupant_counts = [2, 3]
 """
 TINY_OPTIONS = ["--occupant-counts", "2", "--train-episodes", "20", "--test-episodes", "10"]
 
@@ -74,7 +74,7 @@ def test_run_then_resume(tiny_toml, tmp_path, capsys):
 @pytest.mark.parametrize(
     ("options", "message"),
     [
-        (["--occupant-counts", "7"], r"exp_a\.occupants = \[7\]"),
+        (["--occupant-counts", "7"], r"exp_a\.occupant_counts = \[7\]"),
         (["--seeds", "0"], r"exp_a\.seeds = 0"),
         (["--test-episodes", "0"], r"exp_a\.test_episodes = 0"),
     ],
