@@ -98,10 +98,12 @@ def test_a_failing_unit_stops_the_run_and_saves_nothing_for_it(folder):
     def broken(occupants):
         raise RuntimeError("unit failed")
 
-    units = [Unit("broken", 0.25, 2, {}, CheapResult, broken), cheap_unit("later", [])]
+    calls = []
+    units = [Unit("broken", 0.25, 2, {}, CheapResult, broken), cheap_unit("later", calls)]
     with pytest.raises(RuntimeError, match="unit failed"):
         run(units, folder)
     assert not (folder / "units" / "broken.npz").exists()
+    assert calls == []  # the units after it did not start
 
 
 def test_run_experiment_writes_the_declared_outputs(tmp_path):
