@@ -11,12 +11,13 @@ import contextlib
 import io
 
 import jax
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
 
-from bayes_home.cli import main
+from bayes_home.cli import diagnose, main
 from bayes_home.cli.diagnose import OUTPUT_FILES, write_outputs
 from bayes_home.steplog import write_step_log
 from inference.diagnostics import IDENTITY_VARIABLE, DiagnosticsResult
@@ -85,8 +86,10 @@ def test_loo_table_compares_both_representations(diagnosed):
     assert {"elpd", "elpd_diff", "dse", "weight"} <= set(loo.columns)
 
 
-def test_a_failed_write_leaves_no_file(diagnosed, tmp_path):
+def test_a_failed_write_leaves_no_file(diagnosed, tmp_path, monkeypatch):
     folder, _, _ = diagnosed
+    for name in ("plot_trace", "plot_posterior", "plot_ppc"):  # rendering is tested above
+        monkeypatch.setattr(diagnose, name, lambda *args, **kwargs: plt.figure())
 
     class BrokenTable:
         def to_csv(self, *args, **kwargs):
