@@ -16,11 +16,13 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 LAYERS = ("models", "inference", "bayes_home", "experiments", "bayes_home.cli")  # lowest first
-HOT_PATH = (
+HOT_PATH = (  # and every project module these import
     "bayes_home.home",
     "bayes_home.occupants",
+    "bayes_home.policy",
     "bayes_home.poshs",
     "bayes_home.shs",
+    "bayes_home.baselines.controller",
     "inference.filter",
 )
 FORBIDDEN_IN_HOT_PATH = ("numpyro.handlers", "numpyro.infer")  # effect handlers, MCMC
@@ -118,7 +120,7 @@ def hot_path_violations(root: Path, hot_path=HOT_PATH) -> list[str]:
     violations: dict[str, None] = {}  # ordered, without repeats
     for start in hot_path:
         if start not in modules:
-            continue  # e.g. bayes_home.shs before it exists
+            continue  # a synthetic tree without it; the project's are checked to exist
         seen, stack = set(), _with_parents(start, modules)
         while stack:
             module = stack.pop()
@@ -140,7 +142,8 @@ def test_every_layered_package_is_found():
     modules = project_modules(ROOT)
     for layer in LAYERS:
         assert layer in modules, layer
-    assert "bayes_home.cli.identify" in modules and "inference.filter" in modules
+    for module in HOT_PATH:
+        assert module in modules, f"{module}: listed as hot path, not found"
 
 
 def test_no_package_imports_a_higher_layer():
