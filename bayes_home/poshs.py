@@ -29,15 +29,15 @@ Choices where the paper is silent (README):
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+import functools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from bayes_home.config import N_ACTIVITIES, HomeConfig, reject
+from bayes_home.config import N_ACTIVITIES, HomeConfig
 from bayes_home.home import SHS_ACTIONS, SHS_NONE, HomeParams, Observation
+from bayes_home.poshs_config import PoshsConfig
 from bayes_home.shs import (
     PlayedEpisode,
     Proposal,
@@ -52,7 +52,6 @@ from bayes_home.shs import (
 from inference.estimators import moments_to_preferences, moving_average_update
 from inference.filter import (
     BeliefState,
-    FilterConfig,
     FilterParams,
     belief_probabilities,
     filter_episode,
@@ -60,8 +59,8 @@ from inference.filter import (
     init_belief,
     update_belief,
 )
-from inference.novelty import TAU_TWO_OCCUPANTS, bayes_rule, jsd_rule
-from models.preferences import REPRESENTATIONS, Preferences
+from inference.novelty import bayes_rule, jsd_rule
+from models.preferences import Preferences
 
 __all__ = [
     "EpisodeLog",
@@ -76,85 +75,6 @@ __all__ = [
 ]
 
 N_SHS_ACTIONS = len(SHS_ACTIONS)
-RULES = ("jsd", "bayes")
-
-
-@dataclass(frozen=True)
-class PoshsConfig:
-    """Settings of the POSHS (SPEC §5); the paper's values are the defaults."""
-
-    capacity: int = 8  # pool slots: the static shape of the pool (known occupants at most)
-    representation: str = "12d"  # "12d": per activity; "4d": activity ignored
-    rule: str = "jsd"  # new-occupant rule: "jsd" (paper) or "bayes"
-    tau: float = TAU_TWO_OCCUPANTS  # SPEC §5: τ_JSD = 0.13 (2 occupants), 0.20 (more)
-    bayes_threshold: float = 0.5  # "bayes": new when P(new | episode) exceeds this
-    concentration: float = 1.0  # "bayes": Chinese-restaurant prior weight of a new occupant
-    learning_rate: float = 0.05  # SPEC §5: α = 0.05 (paper)
-    discount: float = 0.98  # SPEC §5: γ = 0.98 (paper)
-    epsilon_min: float = 0.005  # SPEC §5: ε decays exponentially to 0.005 (paper)
-    # [choice] ε at test. The paper keeps 0.005; any random SHS action on a valid step moves TH
-    # within the occupant's band, where it stays, and shifts its readings for the rest of the
-    # episode, so a test measures the greedy POSHS.
-    test_epsilon: float = 0.0
-    epsilon_decay: float = 5.0  # [choice] ε_x = max(ε_min, exp(−5 x / training episodes))
-    moving_average: float = 0.5  # SPEC §5: m = 0.5 (paper's Algorithm 4)
-    amplification: float = 1.0  # Algorithm 1's amplification factor [choice]
-    combine: str = "mean"  # [choice] how per-activity divergences become one number
-    shadow_training: bool = True  # SPEC §4 [choice]: training actions scored, not applied
-    # [choice] An applied SHS acts only when its belief in one entry is at least this; otherwise
-    # `none`. Acting on a split belief moves TH the way one occupant would, the other occupant
-    # (indifferent to humidity, content anywhere in its band) stays there, and its readings then
-    # look like someone else's. 0 = always act (the paper).
-    belief_threshold: float = 0.9
-    # [choice] ... and only when its Q-values say the occupant is sure to press that button:
-    # Q_net(a) − Q_net(none) ≥ action_margin (``bayes_home.shs.action_margin_met``; 0.8 = the
-    # occupant presses it ≥ 90 % of the time). A move the occupant would not have made leaves it
-    # at a TH off its usual path, where a frozen occupant's policy is untrained (measured: seed 4,
-    # N = 4, one wrong decH → reward 8 instead of 281). −1 = no such check (the paper).
-    action_margin: float = 0.8
-    # [choice] Once the occupant undoes an SHS move in an episode, the SHS stops acting in it:
-    # an SHS sure of the wrong occupant would otherwise fight it until the timer.
-    yield_on_override: bool = True
-    # [choice] Whether the test phase goes on learning (pool and Q updates). Off: the test
-    # measures the POSHS as trained, and no test episode can create an unmapped pool entry.
-    learn_at_test: bool = False
-    filter: FilterConfig = field(default_factory=FilterConfig)
-
-    def __post_init__(self) -> None:
-        def fail(name, allowed):
-            reject("poshs", name, getattr(self, name), allowed)
-
-        if not (isinstance(self.capacity, int) and self.capacity >= 1):
-            fail("capacity", "a whole number of pool slots ≥ 1")
-        if self.representation not in REPRESENTATIONS:
-            fail("representation", f"one of {sorted(REPRESENTATIONS)}")
-        if self.rule not in RULES:
-            fail("rule", f"one of {RULES}")
-        if self.combine not in ("mean", "max"):
-            fail("combine", "'mean' or 'max'")
-        if not (math.isfinite(self.tau) and self.tau > 0):
-            fail("tau", "a positive divergence threshold")
-        if not 0 < self.bayes_threshold < 1:
-            fail("bayes_threshold", "a probability in (0, 1)")
-        if not self.concentration > 0:
-            fail("concentration", "a positive prior weight")
-        if not 0 < self.learning_rate <= 1:
-            fail("learning_rate", "a value in (0, 1]")
-        if not 0 <= self.discount < 1:
-            fail("discount", "a discount in [0, 1)")
-        for name in ("epsilon_min", "test_epsilon"):
-            if not 0 <= getattr(self, name) <= 1:
-                fail(name, "a probability in [0, 1]")
-        if not 0 <= self.belief_threshold <= 1:
-            fail("belief_threshold", "a probability in [0, 1]")
-        if not -1 <= self.action_margin <= 1:
-            fail("action_margin", "a difference of probabilities in [−1, 1] (−1: no check)")
-        if not 0 <= self.moving_average <= 1:
-            fail("moving_average", "a weight in [0, 1]")
-
-    @property
-    def n_activities(self) -> int:
-        return REPRESENTATIONS[self.representation]
 
 
 class PoolState(NamedTuple):
@@ -267,147 +187,159 @@ class _Novelty(NamedTuple):
     counts: jax.Array  # (n_activities,) valid readings per activity
 
 
+def _begin(config: PoshsConfig, pool: PoolState) -> PoshsEpisode:
+    params = filter_params(Preferences(pool.mean, pool.std), config.filter)
+    return PoshsEpisode(params, init_belief(_log_prior(pool.active), config.n_activities))
+
+
+def _act(
+    config: PoshsConfig, key, pool: PoolState, episode: PoshsEpisode, obs: Observation, epsilon
+):
+    here = (slice(None), obs.activity, obs.temperature_index, obs.humidity_index)
+    belief = belief_probabilities(episode.belief)
+    q_net = belief @ pool.q[here]
+    known = belief @ (pool.visits[here] > 0) > 0.5  # tried by the entries the belief trusts
+    action = _epsilon_greedy(key, q_net, known, epsilon)
+    sure = belief_gate(belief, config.belief_threshold) & action_margin_met(
+        q_net, action, config.action_margin
+    )
+    return episode, Proposal(action, sure)
+
+
+def _observe(config: PoshsConfig, pool: PoolState, episode: PoshsEpisode, step: Step):
+    record = step.record
+    belief = update_belief(
+        episode.belief, episode.params, record.activity, record.temperature, record.humidity,
+        record.valid & record.active, config.filter,
+    )  # fmt: skip
+    return episode._replace(belief=belief), belief_probabilities(belief)
+
+
+def _novelty(config: PoshsConfig, pool: PoolState, belief: BeliefState, record, valid) -> _Novelty:
+    """Both new-occupant rules on the episode against the known entries."""
+    preferences = moments_to_preferences(belief.moments, config.filter.std_floor)
+    counts = belief.moments.count
+    known = Preferences(pool.mean, pool.std)
+    jsd = jsd_rule(
+        preferences, counts, known, config.tau, active=pool.active,
+        combine=config.combine, amplification=config.amplification,
+    )  # fmt: skip
+    bayes = bayes_rule(
+        record.activity, record.temperature, record.humidity, valid, known,
+        config=config.filter, concentration=config.concentration,
+        counts_per_occupant=pool.seen, threshold=config.bayes_threshold, active=pool.active,
+    )  # fmt: skip
+    decision = jsd if config.rule == "jsd" else bayes
+    declared_new = decision.is_new | ~pool.active.any()
+    return _Novelty(jsd, bayes, decision, declared_new, preferences, counts)
+
+
+def _update_pool(config: PoshsConfig, pool: PoolState, verdict: _Novelty):
+    """Add the episode as a new entry, or blend it into the closest one: (pool, entry)."""
+    free = ~pool.active
+    add = verdict.declared_new & free.any()
+    entry = jnp.where(add, jnp.argmax(free), verdict.decision.closest).astype(jnp.int32)
+    observed = (verdict.counts > 0)[:, None]
+    prior = config.filter.prior
+    fresh = Preferences(
+        mean=jnp.where(
+            observed, verdict.preferences.mean, jnp.asarray(prior.mean_loc, jnp.float32)
+        ),
+        std=jnp.where(
+            observed, verdict.preferences.std, jnp.asarray(prior.mean_scale, jnp.float32)
+        ),
+    )
+    blended = moving_average_update(
+        Preferences(pool.mean[entry], pool.std[entry]),
+        verdict.preferences,
+        verdict.counts,
+        config.moving_average,
+    )
+    updated = PoolState(
+        mean=pool.mean.at[entry].set(jnp.where(add, fresh.mean, blended.mean)),
+        std=pool.std.at[entry].set(jnp.where(add, fresh.std, blended.std)),
+        active=pool.active.at[entry].set(True),
+        seen=pool.seen.at[entry].add(1),
+        q=pool.q.at[entry].set(jnp.where(add, 0.0, pool.q[entry])),
+        visits=pool.visits.at[entry].set(jnp.where(add, 0, pool.visits[entry])),
+    )
+    return updated, entry
+
+
+def _learn(config: PoshsConfig, pool: PoolState, steps: Step, valid) -> PoolState:
+    """Q update from the episode memory, beliefs recomputed under the updated pool (a new entry
+    learns from the episode that created it; a blended entry's preferences moved)."""
+    record = steps.record
+    params = filter_params(Preferences(pool.mean, pool.std), config.filter)
+    first = init_belief(_log_prior(pool.active), config.n_activities)
+    _, refiltered = filter_episode(
+        params, record.activity, record.temperature, record.humidity, valid, config.filter,
+        state=first,
+    )  # fmt: skip
+    b_before = jnp.concatenate([belief_probabilities(first)[None], refiltered[:-1]])
+
+    def update(tables, inputs):
+        o_t, a, r, o_tp1, terminal, live, b = inputs
+        alpha = jnp.where(live, config.learning_rate, 0.0)
+        q, visits = tables
+        return q_update(q, visits, o_t, a, r, b, o_tp1, terminal, alpha, config.discount), None
+
+    memory = (
+        tuple(steps.observation), steps.action, steps.shs_reward,
+        tuple(steps.next_observation), steps.done, record.active, b_before,
+    )  # fmt: skip
+    (q, visits), _ = jax.lax.scan(update, (pool.q, pool.visits), memory)
+    return pool._replace(q=q, visits=visits)
+
+
+def _end_episode(config: PoshsConfig, key, pool: PoolState, episode: PoshsEpisode,
+                 played: PlayedEpisode, learning: bool):  # fmt: skip
+    """Identify, decide new or known, update the pool and (``learning``) the Q-tables."""
+    record = played.steps.record
+    valid = record.valid & record.active
+    verdict = _novelty(config, pool, episode.belief, record, valid)
+    final_belief = jnp.where(pool.active, belief_probabilities(episode.belief), -1.0)
+    identified = jnp.where(verdict.declared_new, -1, jnp.argmax(final_belief))
+    updated, entry = _update_pool(config, pool, verdict)
+    totals = episode_totals(record)
+    log = EpisodeLog(
+        phase=played.phase,
+        occupant=played.occupant,
+        identified=identified.astype(jnp.int32),
+        updated_entry=entry,
+        declared_new=verdict.declared_new,
+        novelty_score=verdict.decision.score,
+        jsd_score=verdict.jsd.score,
+        bayes_score=verdict.bayes.score,
+        belief=played.traces,
+        activity=record.activity,
+        temperature=record.temperature,
+        humidity=record.humidity,
+        valid=valid,
+        shs_action=record.shs_action,
+        occupant_action=record.occupant_action,
+        occupant_reward=totals.occupant_reward,
+        th_steps=totals.th_steps,
+        shs_reward=totals.shs_reward,
+    )
+    return (_learn(config, updated, played.steps, valid) if learning else pool), log
+
+
+def _exploration(config: PoshsConfig, index, train_episodes: int):
+    """[choice] ε_x = max(ε_min, exp(−decay · x / training episodes))."""
+    return jnp.maximum(config.epsilon_min, jnp.exp(-config.epsilon_decay * index / train_episodes))
+
+
 def make_poshs(config: PoshsConfig, home: HomeConfig) -> Shs:
     """The POSHS as an SHS (``bayes_home.shs``): its state is the pool (``PoolState``)."""
-    prior = config.filter.prior
-    prior_mean = jnp.asarray(prior.mean_loc, jnp.float32)
-    prior_spread = jnp.asarray(prior.mean_scale, jnp.float32)
-    n_activities = config.n_activities
-
-    def begin(pool: PoolState) -> PoshsEpisode:
-        params = filter_params(Preferences(pool.mean, pool.std), config.filter)
-        return PoshsEpisode(params, init_belief(_log_prior(pool.active), n_activities))
-
-    def act(key, pool: PoolState, episode: PoshsEpisode, obs: Observation, epsilon):
-        here = (slice(None), obs.activity, obs.temperature_index, obs.humidity_index)
-        belief = belief_probabilities(episode.belief)
-        q_net = belief @ pool.q[here]
-        known = belief @ (pool.visits[here] > 0) > 0.5  # tried by the entries the belief trusts
-        action = _epsilon_greedy(key, q_net, known, epsilon)
-        sure = belief_gate(belief, config.belief_threshold) & action_margin_met(
-            q_net, action, config.action_margin
-        )
-        return episode, Proposal(action, sure)
-
-    def observe(pool: PoolState, episode: PoshsEpisode, step: Step):
-        record = step.record
-        belief = update_belief(
-            episode.belief, episode.params, record.activity, record.temperature, record.humidity,
-            record.valid & record.active, config.filter,
-        )  # fmt: skip
-        return episode._replace(belief=belief), belief_probabilities(belief)
-
-    def novelty(pool: PoolState, belief: BeliefState, record, valid) -> _Novelty:
-        preferences = moments_to_preferences(belief.moments, config.filter.std_floor)
-        counts = belief.moments.count
-        known = Preferences(pool.mean, pool.std)
-        jsd = jsd_rule(
-            preferences, counts, known, config.tau, active=pool.active,
-            combine=config.combine, amplification=config.amplification,
-        )  # fmt: skip
-        bayes = bayes_rule(
-            record.activity, record.temperature, record.humidity, valid, known,
-            config=config.filter, concentration=config.concentration,
-            counts_per_occupant=pool.seen, threshold=config.bayes_threshold, active=pool.active,
-        )  # fmt: skip
-        decision = jsd if config.rule == "jsd" else bayes
-        declared_new = decision.is_new | ~pool.active.any()
-        return _Novelty(jsd, bayes, decision, declared_new, preferences, counts)
-
-    def update_pool(pool: PoolState, verdict: _Novelty) -> tuple[PoolState, jax.Array]:
-        """Add the episode as a new entry, or blend it into the closest one."""
-        free = ~pool.active
-        add = verdict.declared_new & free.any()
-        entry = jnp.where(add, jnp.argmax(free), verdict.decision.closest).astype(jnp.int32)
-        observed = (verdict.counts > 0)[:, None]
-        fresh = Preferences(
-            mean=jnp.where(observed, verdict.preferences.mean, prior_mean),
-            std=jnp.where(observed, verdict.preferences.std, prior_spread),
-        )
-        blended = moving_average_update(
-            Preferences(pool.mean[entry], pool.std[entry]),
-            verdict.preferences,
-            verdict.counts,
-            config.moving_average,
-        )
-        updated = PoolState(
-            mean=pool.mean.at[entry].set(jnp.where(add, fresh.mean, blended.mean)),
-            std=pool.std.at[entry].set(jnp.where(add, fresh.std, blended.std)),
-            active=pool.active.at[entry].set(True),
-            seen=pool.seen.at[entry].add(1),
-            q=pool.q.at[entry].set(jnp.where(add, 0.0, pool.q[entry])),
-            visits=pool.visits.at[entry].set(jnp.where(add, 0, pool.visits[entry])),
-        )
-        return updated, entry
-
-    def learn(pool: PoolState, steps: Step, valid) -> PoolState:
-        """Q update from the episode memory, beliefs recomputed under the updated pool (a new
-        entry learns from the episode that created it; a blended entry's preferences moved)."""
-        record = steps.record
-        params = filter_params(Preferences(pool.mean, pool.std), config.filter)
-        first = init_belief(_log_prior(pool.active), n_activities)
-        _, refiltered = filter_episode(
-            params, record.activity, record.temperature, record.humidity, valid, config.filter,
-            state=first,
-        )  # fmt: skip
-        b_before = jnp.concatenate([belief_probabilities(first)[None], refiltered[:-1]])
-
-        def update(tables, inputs):
-            o_t, a, r, o_tp1, terminal, live, b = inputs
-            alpha = jnp.where(live, config.learning_rate, 0.0)
-            q, visits = tables
-            return q_update(q, visits, o_t, a, r, b, o_tp1, terminal, alpha, config.discount), None
-
-        memory = (
-            tuple(steps.observation), steps.action, steps.shs_reward,
-            tuple(steps.next_observation), steps.done, record.active, b_before,
-        )  # fmt: skip
-        (q, visits), _ = jax.lax.scan(update, (pool.q, pool.visits), memory)
-        return pool._replace(q=q, visits=visits)
-
-    def end_episode(key, pool: PoolState, episode: PoshsEpisode, played: PlayedEpisode, learning):
-        record = played.steps.record
-        valid = record.valid & record.active
-        verdict = novelty(pool, episode.belief, record, valid)
-        final_belief = jnp.where(pool.active, belief_probabilities(episode.belief), -1.0)
-        identified = jnp.where(verdict.declared_new, -1, jnp.argmax(final_belief))
-        updated, entry = update_pool(pool, verdict)
-        totals = episode_totals(record)
-        log = EpisodeLog(
-            phase=played.phase,
-            occupant=played.occupant,
-            identified=identified.astype(jnp.int32),
-            updated_entry=entry,
-            declared_new=verdict.declared_new,
-            novelty_score=verdict.decision.score,
-            jsd_score=verdict.jsd.score,
-            bayes_score=verdict.bayes.score,
-            belief=played.traces,
-            activity=record.activity,
-            temperature=record.temperature,
-            humidity=record.humidity,
-            valid=valid,
-            shs_action=record.shs_action,
-            occupant_action=record.occupant_action,
-            occupant_reward=totals.occupant_reward,
-            th_steps=totals.th_steps,
-            shs_reward=totals.shs_reward,
-        )
-        return (learn(updated, played.steps, valid) if learning else pool), log
-
-    def exploration(index, train_episodes: int):
-        """[choice] ε_x = max(ε_min, exp(−decay · x / training episodes))."""
-        return jnp.maximum(
-            config.epsilon_min, jnp.exp(-config.epsilon_decay * index / train_episodes)
-        )
-
+    bind = functools.partial
     return Shs(
         init=lambda key: init_pool(config, home),
-        begin=begin,
-        act=act,
-        observe=observe,
-        end_episode=end_episode,
-        exploration=exploration,
+        begin=bind(_begin, config),
+        act=bind(_act, config),
+        observe=bind(_observe, config),
+        end_episode=bind(_end_episode, config),
+        exploration=bind(_exploration, config),
         test_epsilon=config.test_epsilon,
         shadow_training=config.shadow_training,
         learns_at_test=config.learn_at_test,

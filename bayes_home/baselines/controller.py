@@ -31,6 +31,7 @@ an applied SHS yields for the rest of an episode once the occupant undoes one of
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -272,94 +273,98 @@ def _episode_presses(record, shape) -> jax.Array:
     return jnp.zeros(shape).at[here].add(record.active)
 
 
-def make_neural_shs(config: NeuralShsConfig, home: HomeConfig, train_episodes: int) -> Shs:
-    """A neural SHS (``bayes_home.shs``) whose replay memory holds ``train_episodes`` episodes."""
+def _begin(state: NeuralState) -> NeuralEpisode:
+    cache = state.train_state.online.init_cache()
+    none = jnp.int32(SHS_NONE)
+    return NeuralEpisode(cache, jnp.int32(0), jnp.int32(0), none, jnp.zeros(N_FEATURES))
+
+
+def _act(config: NeuralShsConfig, home: HomeConfig, key, state: NeuralState,
+         episode: NeuralEpisode, obs: Observation, epsilon):  # fmt: skip
+    """Step the network on this step's features (TH before the SHS acts, the previous actions)."""
     temperatures = jnp.asarray(home.grid.temperatures, jnp.float32)
     humidities = jnp.asarray(home.grid.humidities, jnp.float32)
-    q_learning = config.q_learning
+    x = encode_step(
+        obs.activity, temperatures[obs.temperature_index], humidities[obs.humidity_index],
+        episode.last_occupant, episode.last_shs, home.grid,
+    )  # fmt: skip
+    cache, q_values = state.train_state.online.step(episode.cache, episode.position, x)
+    action = epsilon_greedy(key, q_values, epsilon)
+    sure = action_margin_met(q_values, action, config.action_margin) & press_share_met(
+        state.presses, obs, action, config.press_share
+    )
+    return episode._replace(cache=cache, features=x), Proposal(action, sure)
 
-    def features_of(activity, temperature, humidity, occupant_action, shs_action):
-        return encode_step(activity, temperature, humidity, occupant_action, shs_action, home.grid)
 
-    def begin(state: NeuralState) -> NeuralEpisode:
-        cache = state.train_state.online.init_cache()
-        none = jnp.int32(SHS_NONE)
-        return NeuralEpisode(cache, jnp.int32(0), jnp.int32(0), none, jnp.zeros(N_FEATURES))
+def _observe(state: NeuralState, episode: NeuralEpisode, step: Step):
+    episode = episode._replace(
+        position=episode.position + 1,
+        last_occupant=step.record.occupant_action,
+        last_shs=step.action,
+    )
+    return episode, episode.features
 
-    def act(key, state: NeuralState, episode: NeuralEpisode, obs: Observation, epsilon):
-        x = features_of(
-            obs.activity, temperatures[obs.temperature_index], humidities[obs.humidity_index],
-            episode.last_occupant, episode.last_shs,
-        )  # fmt: skip
-        cache, q_values = state.train_state.online.step(episode.cache, episode.position, x)
-        action = epsilon_greedy(key, q_values, epsilon)
-        sure = action_margin_met(q_values, action, config.action_margin) & press_share_met(
-            state.presses, obs, action, config.press_share
+
+def _learn(config: NeuralShsConfig, key, state: NeuralState, episode: Batch):
+    """Store the episode in the replay memory and take the Adam steps: (state, losses)."""
+    index = state.episodes
+    memory = jax.tree.map(lambda stored, new: stored.at[index].set(new), state.memory,
+                          Memory(*episode))  # fmt: skip
+
+    def update(train_state, key_batch):
+        replayed = jax.random.randint(key_batch, (config.batch_episodes - 1,), 0, index + 1)
+        batch = jax.tree.map(
+            lambda new, stored: jnp.concatenate([new[None], stored[replayed]]),
+            episode,
+            Batch(*memory),
         )
-        return episode._replace(cache=cache, features=x), Proposal(action, sure)
+        return train_step(train_state, batch, config.q_learning)
 
-    def observe(state: NeuralState, episode: NeuralEpisode, step: Step):
-        episode = episode._replace(
-            position=episode.position + 1,
-            last_occupant=step.record.occupant_action,
-            last_shs=step.action,
-        )
-        return episode, episode.features
+    train_state, losses = jax.lax.scan(
+        update, state.train_state, jax.random.split(key, config.updates_per_episode)
+    )
+    return state._replace(train_state=train_state, memory=memory, episodes=index + 1), losses
 
-    def learn(key, state: NeuralState, episode: Batch):
-        """Store the episode in the replay memory and take the Adam steps."""
-        index = state.episodes
-        memory = jax.tree.map(lambda stored, new: stored.at[index].set(new), state.memory,
-                              Memory(*episode))  # fmt: skip
 
-        def update(train_state, key_batch):
-            replayed = jax.random.randint(key_batch, (config.batch_episodes - 1,), 0, index + 1)
-            batch = jax.tree.map(
-                lambda new, stored: jnp.concatenate([new[None], stored[replayed]]),
-                episode,
-                Batch(*memory),
-            )
-            return train_step(train_state, batch, q_learning)
+def _end_episode(config: NeuralShsConfig, home: HomeConfig, key, state: NeuralState, episode,
+                 played: PlayedEpisode, learning: bool):  # fmt: skip
+    """Identify by the KS rule; when ``learning``, count presses, store the episode, learn."""
+    steps, record = played.steps, played.steps.record
+    valid = record.valid & record.active
+    settled = settled_features(home, record)
+    decision = identify_episode(config, state.train_state.online, state.pool, settled, valid)
+    entry, loss = jnp.int32(-1), jnp.float32(jnp.nan)  # the pool is frozen at test
+    if learning:
+        presses = state.presses + _episode_presses(record, state.presses.shape)
+        pool, entry = store_episode(state.pool, decision, settled, valid)
+        ends = record.active & ~jnp.roll(record.active, -1).at[-1].set(False)
+        batch = Batch(played.traces, steps.action, steps.shs_reward, record.active, ends)
+        state, losses = _learn(config, key, state._replace(pool=pool, presses=presses), batch)
+        loss = losses.mean()
+    log = NeuralEpisodeLog(
+        phase=played.phase,
+        occupant=played.occupant,
+        identified=jnp.where(decision.is_new, -1, decision.closest).astype(jnp.int32),
+        closest=decision.closest,
+        updated_entry=entry,
+        declared_new=decision.is_new,
+        novelty_score=decision.score,
+        loss=loss,
+        **episode_totals(record)._asdict(),
+    )
+    return state, log
 
-        train_state, losses = jax.lax.scan(
-            update, state.train_state, jax.random.split(key, config.updates_per_episode)
-        )
-        return state._replace(train_state=train_state, memory=memory, episodes=index + 1), losses
 
-    def end_episode(key, state: NeuralState, episode, played: PlayedEpisode, learning: bool):
-        steps, record = played.steps, played.steps.record
-        valid = record.valid & record.active
-        settled = settled_features(home, record)
-        decision = identify_episode(config, state.train_state.online, state.pool, settled, valid)
-        entry, loss = jnp.int32(-1), jnp.float32(jnp.nan)  # the pool is frozen at test
-        if learning:
-            presses = state.presses + _episode_presses(record, state.presses.shape)
-            pool, entry = store_episode(state.pool, decision, settled, valid)
-            ends = record.active & ~jnp.roll(record.active, -1).at[-1].set(False)
-            batch = Batch(played.traces, steps.action, steps.shs_reward, record.active, ends)
-            state, losses = learn(key, state._replace(pool=pool, presses=presses), batch)
-            loss = losses.mean()
-        totals = episode_totals(record)
-        log = NeuralEpisodeLog(
-            phase=played.phase,
-            occupant=played.occupant,
-            identified=jnp.where(decision.is_new, -1, decision.closest).astype(jnp.int32),
-            closest=decision.closest,
-            updated_entry=entry,
-            declared_new=decision.is_new,
-            novelty_score=decision.score,
-            loss=loss,
-            **totals._asdict(),
-        )
-        return state, log
-
+def make_neural_shs(config: NeuralShsConfig, home: HomeConfig, train_episodes: int) -> Shs:
+    """A neural SHS (``bayes_home.shs``) whose replay memory holds ``train_episodes`` episodes."""
+    bind = functools.partial
     return Shs(
-        init=lambda key: _init_state(config, home, train_episodes, key),
-        begin=begin,
-        act=act,
-        observe=observe,
-        end_episode=end_episode,
-        exploration=lambda index, episodes: exploration_rate(q_learning, index, episodes),
+        init=bind(_init_state, config, home, train_episodes),
+        begin=_begin,
+        act=bind(_act, config, home),
+        observe=_observe,
+        end_episode=bind(_end_episode, config, home),
+        exploration=bind(exploration_rate, config.q_learning),
         test_epsilon=config.test_epsilon,
         shadow_training=config.shadow_training,
         learns_at_test=False,
