@@ -246,6 +246,79 @@ def _parse_action(text: str, names: tuple[str, ...], column: str, line: int) -> 
     raise ValueError(f"{column}: line {line} has {text!r}; allowed are {', '.join(names)}")
 
 
+_DTYPES = {
+    "episode": np.int64,
+    "step": np.int64,
+    "activity": np.int32,
+    "temperature": np.float64,
+    "humidity": np.float64,
+    "valid": bool,
+    "occupant_action": np.int32,
+    "shs_action": np.int32,
+    "reward": np.float64,
+    "occupant": object,
+}
+
+
+def _columns_present(path: Path, reader: csv.DictReader) -> tuple[str, ...]:
+    """The known columns of the header (names stripped); ValueError if a required one is
+    missing."""
+    header = tuple(name.strip() for name in (reader.fieldnames or ()))
+    reader.fieldnames = list(header)
+    missing = [name for name in REQUIRED_COLUMNS if name not in header]
+    if missing:
+        found = ", ".join(header) if header else "none (empty file)"
+        raise ValueError(
+            f"{path.name}: missing column(s) {', '.join(missing)}; "
+            f"required are {', '.join(REQUIRED_COLUMNS)}; found: {found}"
+        )
+    return tuple(name for name in STEP_LOG_COLUMNS if name in header)
+
+
+def _optional_values(row: dict, present: tuple[str, ...], line: int) -> dict:
+    """The row's values of the optional columns present."""
+    values: dict = {}
+    if "step" in present:
+        values["step"] = _parse_int(row["step"], "step", line)
+    if "occupant" in present:
+        name = (row["occupant"] or "").strip()
+        if not name:
+            raise ValueError(f"occupant: line {line} has an empty name")
+        values["occupant"] = name
+    if "valid" in present:
+        flag = _parse_int(row["valid"], "valid", line)
+        if flag not in (0, 1):
+            raise ValueError(f"valid: line {line} has {flag}; allowed are 0 and 1")
+        values["valid"] = bool(flag)
+    for name, actions in (("occupant_action", OCCUPANT_ACTIONS), ("shs_action", SHS_ACTIONS)):
+        if name in present:
+            values[name] = _parse_action(row[name], actions, name, line)
+    if "reward" in present:
+        values["reward"] = _parse_reading(row["reward"], "reward", line)
+    return values
+
+
+def _parse_row(row: dict, present: tuple[str, ...], line: int) -> tuple[int, dict | None]:
+    """(episode, the row's values), the values None for a row with an empty/NaN reading."""
+    episode = _parse_int(row["episode"], "episode", line)
+    if episode < 0:
+        raise ValueError(f"episode: line {line} has {episode}; allowed >= 0")
+    activity = _parse_int(row["activity"], "activity", line)
+    if not 0 <= activity < N_ACTIVITIES:
+        raise ValueError(f"activity: line {line} has {activity}; allowed are 0..{N_ACTIVITIES - 1}")
+    temperature = _parse_reading(row["temperature"], "temperature", line)
+    humidity = _parse_reading(row["humidity"], "humidity", line)
+    if math.isnan(temperature) or math.isnan(humidity):
+        return episode, None
+    if not (math.isfinite(temperature) and math.isfinite(humidity)):
+        raise ValueError(
+            f"line {line}: temperature {temperature} / humidity {humidity} must be finite"
+        )
+    values = {"episode": episode, "activity": activity, "temperature": temperature}
+    values["humidity"] = humidity
+    return episode, values | _optional_values(row, present, line)
+
+
 def read_step_log(path: str | os.PathLike) -> StepLog:
     """Read a step log CSV (see the module docstring for the columns).
 
@@ -256,82 +329,20 @@ def read_step_log(path: str | os.PathLike) -> StepLog:
     path = Path(path)
     with path.open(newline="") as handle:
         reader = csv.DictReader(handle)
-        header = tuple(name.strip() for name in (reader.fieldnames or ()))
-        reader.fieldnames = list(header)
-        missing = [name for name in REQUIRED_COLUMNS if name not in header]
-        if missing:
-            found = ", ".join(header) if header else "none (empty file)"
-            raise ValueError(
-                f"{path.name}: missing column(s) {', '.join(missing)}; "
-                f"required are {', '.join(REQUIRED_COLUMNS)}; found: {found}"
-            )
-        present = tuple(name for name in STEP_LOG_COLUMNS if name in header)
+        present = _columns_present(path, reader)
         kept: dict[str, list] = {name: [] for name in present}
         episodes_seen: set[int] = set()
         skipped = 0
         for line, row in enumerate(reader, start=2):  # line 1 is the header
-            episode = _parse_int(row["episode"], "episode", line)
-            if episode < 0:
-                raise ValueError(f"episode: line {line} has {episode}; allowed >= 0")
-            activity = _parse_int(row["activity"], "activity", line)
-            if not 0 <= activity < N_ACTIVITIES:
-                raise ValueError(
-                    f"activity: line {line} has {activity}; allowed are 0..{N_ACTIVITIES - 1}"
-                )
+            episode, values = _parse_row(row, present, line)
             episodes_seen.add(episode)
-            temperature = _parse_reading(row["temperature"], "temperature", line)
-            humidity = _parse_reading(row["humidity"], "humidity", line)
-            if math.isnan(temperature) or math.isnan(humidity):
+            if values is None:
                 skipped += 1
                 continue
-            if not (math.isfinite(temperature) and math.isfinite(humidity)):
-                raise ValueError(
-                    f"line {line}: temperature {temperature} / humidity {humidity} must be finite"
-                )
-            values = {
-                "episode": episode,
-                "activity": activity,
-                "temperature": temperature,
-                "humidity": humidity,
-            }
-            if "step" in present:
-                values["step"] = _parse_int(row["step"], "step", line)
-            if "occupant" in present:
-                name = (row["occupant"] or "").strip()
-                if not name:
-                    raise ValueError(f"occupant: line {line} has an empty name")
-                values["occupant"] = name
-            if "valid" in present:
-                flag = _parse_int(row["valid"], "valid", line)
-                if flag not in (0, 1):
-                    raise ValueError(f"valid: line {line} has {flag}; allowed are 0 and 1")
-                values["valid"] = bool(flag)
-            if "occupant_action" in present:
-                values["occupant_action"] = _parse_action(
-                    row["occupant_action"], OCCUPANT_ACTIONS, "occupant_action", line
-                )
-            if "shs_action" in present:
-                values["shs_action"] = _parse_action(
-                    row["shs_action"], SHS_ACTIONS, "shs_action", line
-                )
-            if "reward" in present:
-                values["reward"] = _parse_reading(row["reward"], "reward", line)
             for name, value in values.items():
                 kept[name].append(value)
 
-    dtypes = {
-        "episode": np.int64,
-        "step": np.int64,
-        "activity": np.int32,
-        "temperature": np.float64,
-        "humidity": np.float64,
-        "valid": bool,
-        "occupant_action": np.int32,
-        "shs_action": np.int32,
-        "reward": np.float64,
-        "occupant": object,
-    }
-    arrays = {name: np.asarray(values, dtype=dtypes[name]) for name, values in kept.items()}
+    arrays = {name: np.asarray(values, dtype=_DTYPES[name]) for name, values in kept.items()}
     n_rows = len(kept["episode"])
     return StepLog(
         episode=arrays["episode"],

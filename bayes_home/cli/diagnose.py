@@ -10,15 +10,8 @@ import matplotlib.pyplot as plt
 import pandas as pd
 
 from bayes_home.steplog import read_step_log, step_log_to_episodes
-from inference.diagnostics import (
-    CHAIN_METHODS,
-    CI_PROB,
-    NutsConfig,
-    plot_posterior,
-    plot_ppc,
-    plot_trace,
-    run_diagnostics,
-)
+from inference.diagnostic_plots import plot_posterior, plot_ppc, plot_trace
+from inference.diagnostics import CHAIN_METHODS, CI_PROB, NutsConfig, run_diagnostics
 
 __all__ = ["OUTPUT_FILES", "add_parser", "run_diagnose", "write_outputs"]
 

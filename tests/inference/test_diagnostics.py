@@ -9,6 +9,7 @@ from numpyro.infer import log_likelihood
 from scipy.special import softmax
 from scipy.stats import norm
 
+from inference.diagnostic_plots import replicate_observations
 from inference.diagnostics import (
     IDENTITY_VARIABLE,
     PREFERENCE_VARIABLES,
@@ -19,7 +20,6 @@ from inference.diagnostics import (
     initial_preferences,
     occupant_log_likelihoods,
     preference_summary,
-    replicate_observations,
     to_datatree,
 )
 from models import PreferencePrior, Preferences, episode_batch, occupant_model

@@ -3,7 +3,7 @@
 import jax
 import numpy as np
 
-from inference.diagnostics import replicate_observations
+from inference.diagnostic_plots import replicate_observations
 from models import episode_batch, validated_preferences
 
 # The brief's two occupants: T means per activity, sigma_T 0.7 degC, H about 50 %RH, sigma_H 1.2.
