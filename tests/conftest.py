@@ -1,4 +1,5 @@
-"""Test-wide settings: CPU only, a persistent JAX compilation cache, fixed seeds."""
+"""Test-wide settings: CPU only, a persistent JAX compilation cache, fixed seeds, and which
+test files share one process under pytest-xdist."""
 
 import os
 from pathlib import Path
@@ -14,6 +15,33 @@ jax.config.update("jax_compilation_cache_dir", str(_CACHE))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 TEST_DATA = Path(__file__).resolve().parent / "data"
+
+# Files whose expensive fixtures compile the same programs (or build the same session fixture):
+# with ``pytest -n N --dist loadfile`` (``make test``) each group runs in one process, one file
+# after the other, so the later files reuse the first one's compilations instead of compiling
+# them at the same time in another process.
+SHARED_COMPILATION = {
+    "tests/bayes_home/cli/test_diagnose.py": "NUTS on 20 episodes of 120 steps",
+    "tests/inference/test_diagnostics.py": "NUTS on 20 episodes of 120 steps",
+    "tests/bayes_home/cli/test_reproduce.py": "the tiny Experiment A run",
+    "tests/experiments/test_exp_a.py": "the tiny Experiment A run",
+    "tests/experiments/test_report.py": "the tiny Experiment A run",
+}
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config, log):
+    """With ``--dist loadfile``: a work unit per file, but one per ``SHARED_COMPILATION`` group."""
+    if config.getoption("dist") != "loadfile":
+        return None
+    from xdist.scheduler import LoadFileScheduling
+
+    class SharedCompilationScheduling(LoadFileScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            path = super()._split_scope(nodeid)
+            return SHARED_COMPILATION.get(path, path)
+
+    return SharedCompilationScheduling(config, log)
 
 
 @pytest.fixture
