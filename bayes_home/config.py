@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from bayes_home.comfort import ISO_7730_LIMITS
 from models.preferences import N_ACTIVITIES
 
 # SPEC §3: metabolic rate (met) of activities 0, 1, 2 for the paper's occupants (Experiment A).
@@ -28,11 +29,47 @@ PAPER_OCCUPANT_MET: dict[str, tuple[float, float, float]] = {
 }
 ACTIVITY_LENGTH = 40  # SPEC §3: progress counter t_k = 0 … 39 (authors' code).
 BAND_PAPER = (0.25, 0.50)  # SPEC §2: the paper's comfort bands d_0.25 (default) and d_0.50.
+# PMV runs over the 7-point scale −3 … +3 (ISO 7730 §4.1): a wider band accepts every TH.
+BAND_MAX = 3.0
 
 
 def reject(owner: str, name: str, value: Any, allowed: str) -> None:
     """Raise the configs' one error: ``owner.name = value is not allowed: allowed``."""
     raise ValueError(f"{owner}.{name} = {value!r} is not allowed: {allowed}")
+
+
+_TYPE_NAMES = {"float": "a number", "int": "a whole number", "bool": "true or false", "str": "text"}
+
+
+def _has_type(value: Any, annotation: str) -> bool:
+    if annotation == "bool":
+        return isinstance(value, bool)
+    if annotation == "str":
+        return isinstance(value, str)
+    if isinstance(value, bool):  # a TOML true is not a number
+        return False
+    if annotation == "int":
+        return isinstance(value, int | np.integer)
+    return isinstance(value, int | float | np.integer | np.floating) and math.isfinite(value)
+
+
+def check_types(owner: str, config: Any) -> None:
+    """Reject a field whose value is not of its annotated scalar type (a TOML string for a number,
+    a number for a flag), before any range check compares it."""
+    for item in dataclasses.fields(config):
+        expected = _TYPE_NAMES.get(item.type)
+        value = getattr(config, item.name)
+        if expected is not None and not _has_type(value, item.type):
+            if item.type == "float" and isinstance(value, float):
+                reject(owner, item.name, value, "a finite number")
+            reject(owner, item.name, value, f"{expected}, not {type(value).__name__}")
+
+
+def check_iso_range(owner: str, name: str, value: float, limit: str) -> None:
+    """Refuse a PMV input outside ISO 7730's applicability range (its PMV is not defined there)."""
+    low, high, unit, source = ISO_7730_LIMITS[limit]
+    if not low <= value <= high:
+        reject(owner, name, value, f"{low:g}–{high:g} {unit}, {source} for the PMV model")
 
 
 @dataclass(frozen=True)
@@ -50,6 +87,7 @@ class GridConfig:
     random_reset: bool = False  # SPEC §1 [choice]: start each episode at a random grid point.
 
     def __post_init__(self) -> None:
+        check_types("grid", self)
         for prefix, unit in (("temperature", "°C"), ("humidity", "%RH")):
             low, high = getattr(self, f"{prefix}_min"), getattr(self, f"{prefix}_max")
             step = getattr(self, f"{prefix}_step")
@@ -110,17 +148,27 @@ class OccupantSpec:
         if not isinstance(self.name, str) or not self.name.strip():
             reject("occupant", "name", self.name, "a non-empty string")
         owner = f"occupant {self.name!r}"
-        met = tuple(float(m) for m in self.met)
-        object.__setattr__(self, "met", met)
-        if len(met) != N_ACTIVITIES:
+        check_types(owner, self)
+        if isinstance(self.met, str | bytes) or not np.iterable(self.met):
+            reject(owner, "met", self.met, f"a list of {N_ACTIVITIES} numbers, one per activity")
+        if len(self.met) != N_ACTIVITIES:
             reject(owner, "met", self.met, f"exactly {N_ACTIVITIES} values, one per activity")
+        if not all(_has_type(value, "float") for value in self.met):
+            reject(owner, "met", self.met, "finite numbers in met (e.g. 1.0–1.5)")
+        given, met = self.met, tuple(float(m) for m in self.met)
+        object.__setattr__(self, "met", met)
+        low, high, _, source = ISO_7730_LIMITS["met"]
         for value in met:
-            if not (math.isfinite(value) and value > 0):
-                reject(owner, "met", self.met, "positive metabolic rates in met (e.g. 1.0–1.5)")
-        if not (math.isfinite(self.clothing) and self.clothing >= 0):
+            if not low <= value <= high:
+                allowed = f"positive metabolic rates within {low:g}–{high:g} met, {source}"
+                reject(owner, "met", given, allowed)
+        if not self.clothing >= 0:
             reject(owner, "clothing", self.clothing, "a non-negative insulation in clo")
-        if not (math.isfinite(self.band) and self.band > 0):
-            reject(owner, "band", self.band, "a positive PMV half-width such as 0.25 or 0.5")
+        check_iso_range(owner, "clothing", self.clothing, "clo")
+        if not 0 < self.band <= BAND_MAX:
+            reject(owner, "band", self.band,
+                   f"a positive PMV half-width ≤ {BAND_MAX:g} such as 0.25 or 0.5 "
+                   f"(PMV spans ±{BAND_MAX:g}, a wider band accepts every TH)")  # fmt: skip
 
     @classmethod
     def paper(cls, name: str, band: float = 0.25) -> OccupantSpec:
@@ -152,15 +200,20 @@ class HomeConfig:
     skip_clamped_buttons: str = "frozen"
 
     def __post_init__(self) -> None:
+        check_types("home", self)
+        if not isinstance(self.grid, GridConfig):
+            reject("home", "grid", self.grid, "a [home.grid] table")
         if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
             reject("home", "max_steps", self.max_steps, "a whole number of steps ≥ 1")
         if self.skip_clamped_buttons not in CLAMPED_BUTTON_RULES:
             reject("home", "skip_clamped_buttons", self.skip_clamped_buttons,
                   f"one of {list(CLAMPED_BUTTON_RULES)}")  # fmt: skip
-        if not (math.isfinite(self.air_speed) and self.air_speed >= 0):
+        if not self.air_speed >= 0:
             reject("home", "air_speed", self.air_speed, "a non-negative speed in m/s")
-        if not math.isfinite(self.mean_radiant_temperature):
-            reject("home", "mean_radiant_temperature", self.mean_radiant_temperature, "finite °C")
+        check_iso_range("home", "air_speed", self.air_speed, "vr")
+        check_iso_range("home", "mean_radiant_temperature", self.mean_radiant_temperature, "tr")
+        if not self.external_work >= 0:
+            reject("home", "external_work", self.external_work, "a non-negative work in met")
 
 
 @dataclass(frozen=True)
@@ -194,6 +247,7 @@ class TrainingConfig:
     chunk_episodes: int = 25  # Episodes per compiled chunk (the progress bar ticks per chunk).
 
     def __post_init__(self) -> None:
+        check_types("training", self)
         if not (isinstance(self.episodes, int) and self.episodes >= 1):
             reject("training", "episodes", self.episodes, "a whole number of episodes ≥ 1")
         if not (isinstance(self.exploration_offset, int) and 0 <= self.exploration_offset):
@@ -214,13 +268,39 @@ class TrainingConfig:
             reject("training", "chunk_episodes", self.chunk_episodes, "a whole number ≥ 1")
 
 
-def config_from_table(cls: type, values: dict[str, Any], owner: str) -> Any:
-    """Instantiate a config dataclass from a TOML table, rejecting unknown keys by name."""
-    names = {f.name for f in dataclasses.fields(cls)}
+def config_from_table(cls: type, values: Any, owner: str) -> Any:
+    """A config dataclass from a TOML table, rejecting unknown or missing keys by name."""
+    if not isinstance(values, dict):
+        raise ValueError(f"{owner} = {values!r} is not allowed: a table of settings")
+    fields = dataclasses.fields(cls)
+    names = {f.name for f in fields}
     unknown = sorted(set(values) - names)
     if unknown:
         raise ValueError(f"{owner}: unknown key(s) {unknown}; allowed: {sorted(names)}")
+    required = [
+        f.name
+        for f in fields
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    ]
+    missing = [name for name in required if name not in values]
+    if missing:
+        raise ValueError(f"{owner}: missing key(s) {missing}; required: {required}")
     return cls(**values)
+
+
+def _occupants_from(values: Any) -> tuple[OccupantSpec, ...]:
+    """``occupants`` of a config file: paper letters and/or [[occupants]] tables."""
+    if not isinstance(values, list | tuple):
+        raise ValueError(
+            f"occupants = {values!r} is not allowed: a list of paper letters "
+            "or [[occupants]] tables"
+        )
+    return tuple(
+        OccupantSpec.paper(o)
+        if isinstance(o, str)
+        else config_from_table(OccupantSpec, o, "occupants")
+        for o in values
+    )
 
 
 @dataclass(frozen=True)
@@ -244,18 +324,17 @@ class SimulationConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> SimulationConfig:
-        values = dict(values)
+        if not isinstance(values, dict):
+            raise ValueError(f"config = {values!r} is not allowed: a table of sections")
         unknown = sorted(set(values) - {"home", "occupants", "training"})
         if unknown:
             raise ValueError(f"config: unknown section(s) {unknown}")
-        home = dict(values.get("home", {}))
+        home = values.get("home", {})
+        if not isinstance(home, dict):
+            raise ValueError(f"home = {home!r} is not allowed: a [home] table")
+        home = dict(home)
         grid = config_from_table(GridConfig, home.pop("grid", {}), "home.grid")
-        occupants = tuple(
-            OccupantSpec.paper(o)
-            if isinstance(o, str)
-            else config_from_table(OccupantSpec, o, "occupants")
-            for o in values.get("occupants", ("a", "b"))
-        )
+        occupants = _occupants_from(values.get("occupants", ["a", "b"]))
         return cls(
             home=config_from_table(HomeConfig, {**home, "grid": grid}, "home"),
             occupants=occupants,
@@ -266,5 +345,11 @@ class SimulationConfig:
 def load_config(path: str | Path) -> SimulationConfig:
     """Read a SimulationConfig from a TOML file (sections [home], [home.grid], [training],
     and [[occupants]] tables or a list of paper letters)."""
-    with open(path, "rb") as handle:
-        return SimulationConfig.from_dict(tomllib.load(handle))
+    try:
+        with open(path, "rb") as handle:
+            values = tomllib.load(handle)
+    except IsADirectoryError:
+        raise ValueError(f"{path}: is a folder, not a TOML config file") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"{path}: not a valid TOML file ({error})") from None
+    return SimulationConfig.from_dict(values)

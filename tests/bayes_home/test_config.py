@@ -159,3 +159,59 @@ def test_to_dict_from_dict_round_trip():
 def test_load_config_rejects_bad_files_by_name(tmp_path, text, parts):
     with raises_naming(*parts):
         load_config(write(tmp_path, text))
+
+
+# Issue 12 case 7: TOML values of the wrong type or shape are errors naming the field, not
+# TypeErrors; case 8: PMV inputs outside ISO 7730's ranges are refused (the model is not defined).
+@pytest.mark.parametrize(
+    ("text", "parts"),
+    [
+        ("[[occupants]]\nname = 'x'\nmet = [1, 1, 1]\nband = '0.5'\n", ("band = '0.5'", "number")),
+        ("[[occupants]]\nname = 'x'\nmet = [1, 1, 1]\nclothing = 'x'\n", ("clothing = 'x'",)),
+        ("[[occupants]]\nname = 'x'\nmet = '1.2'\n", ("met = '1.2'", "a list of 3")),
+        ("[[occupants]]\nname = 'x'\nmet = [1, 'a', 1]\n", ("met = [1, 'a', 1]", "numbers")),
+        ("[[occupants]]\nmet = [1, 1, 1]\n", ("occupants: missing key(s) ['name']",)),
+        ("[[occupants]]\nname = 3\nmet = [1, 1, 1]\n", ("name = 3", "non-empty string")),
+        ("occupants = 5\n", ("occupants = 5", "a list")),
+        ("occupants = [5]\n", ("occupants = 5", "a table")),
+        ("home = 5\n", ("home = 5", "[home] table")),
+        ("[training]\nlearning_rate = 'x'\n", ("training.learning_rate = 'x'", "number, not str")),
+        ("[training]\nepisodes = true\n", ("training.episodes = True", "whole number")),
+        ("[training]\nlearning_rate = nan\n", ("training.learning_rate = nan", "finite")),
+        ("[home]\nshs_applied = 1\n", ("home.shs_applied = 1", "true or false")),
+        ("[home]\nmean_radiant_temperature = '25'\n", ("mean_radiant_temperature = '25'",)),
+        ("[home.grid]\ntemperature_step = 'x'\n", ("grid.temperature_step = 'x'",)),
+        ("this is not toml", ("not a valid TOML file",)),
+    ],
+)
+def test_load_config_rejects_wrong_types_by_name(tmp_path, text, parts):
+    with raises_naming(*parts):
+        load_config(write(tmp_path, text))
+
+
+def test_load_config_of_a_folder_is_a_value_error(tmp_path):
+    with raises_naming(str(tmp_path), "folder"):
+        load_config(tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("build", "parts"),
+    [
+        (lambda: OccupantSpec("x", met=(0.1, 1, 1)), ("met = (0.1, 1, 1)", "0.8–4 met", "ISO")),
+        (lambda: OccupantSpec("x", met=(1, 1, 10)), ("met = (1, 1, 10)", "0.8–4 met")),
+        (lambda: OccupantSpec("x", met=(1, 1, 1), clothing=10.0), ("clothing = 10.0", "0–2 clo")),
+        (lambda: OccupantSpec("x", met=(1, 1, 1), band=7.0), ("band = 7.0", "≤ 3", "±3")),
+        (lambda: HomeConfig(mean_radiant_temperature=500.0), ("temperature = 500.0", "10–40 °C")),
+        (lambda: HomeConfig(air_speed=2.0), ("home.air_speed = 2.0", "0–1 m/s")),
+        (lambda: HomeConfig(external_work=-1.0), ("home.external_work = -1.0",)),
+    ],
+)
+def test_pmv_inputs_outside_iso_7730_are_refused(build, parts):
+    with raises_naming(*parts):
+        build()
+
+
+def test_iso_7730_bounds_are_accepted():
+    OccupantSpec("x", met=(0.8, 1, 4), clothing=2.0, band=3.0)
+    HomeConfig(mean_radiant_temperature=10.0, air_speed=1.0)
+    HomeConfig(mean_radiant_temperature=40.0)
