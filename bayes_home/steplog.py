@@ -34,7 +34,9 @@ from pathlib import Path
 import numpy as np
 
 from bayes_home.home import OCCUPANT_ACTIONS, SHS_ACTIONS
+from bayes_home.steplog_rows import parse_row
 from inference.files import atomic_write
+from inference.readings import PHYSICAL_RANGE, unusual_readings
 from models import N_ACTIVITIES, EpisodeBatch, episode_batch
 
 __all__ = [
@@ -88,6 +90,7 @@ class StepLog:
     columns: tuple[str, ...]
     episodes_seen: np.ndarray
     skipped_rows: int
+    notes: tuple[str, ...] = ()
 
     @property
     def n_rows(self) -> int:
@@ -218,34 +221,6 @@ def write_step_log(path: str | os.PathLike, columns: Mapping[str, Sequence]) -> 
 # ----------------------------------------------------------------------------------------------
 # Reading
 
-
-def _parse_int(text: str, column: str, line: int) -> int:
-    try:
-        return int(text)
-    except (TypeError, ValueError):
-        raise ValueError(f"{column}: line {line} has {text!r}; expected an integer") from None
-
-
-def _parse_reading(text: str | None, column: str, line: int) -> float:
-    """A sensor reading; empty or NaN text is a missed reading (NaN)."""
-    if text is None or not text.strip():
-        return math.nan
-    try:
-        return float(text)
-    except ValueError:
-        raise ValueError(f"{column}: line {line} has {text!r}; expected a number") from None
-
-
-def _parse_action(text: str, names: tuple[str, ...], column: str, line: int) -> int:
-    """An action name (or its code as digits) -> code."""
-    text = (text or "").strip()
-    if text in names:
-        return names.index(text)
-    if text.isdigit() and int(text) < len(names):
-        return int(text)
-    raise ValueError(f"{column}: line {line} has {text!r}; allowed are {', '.join(names)}")
-
-
 _DTYPES = {
     "episode": np.int64,
     "step": np.int64,
@@ -262,9 +237,15 @@ _DTYPES = {
 
 def _columns_present(path: Path, reader: csv.DictReader) -> tuple[str, ...]:
     """The known columns of the header (names stripped); ValueError if a required one is
-    missing."""
+    missing or a known one appears twice."""
     header = tuple(name.strip() for name in (reader.fieldnames or ()))
     reader.fieldnames = list(header)
+    twice = sorted({name for name in header if name in STEP_LOG_COLUMNS and header.count(name) > 1})
+    if twice:
+        raise ValueError(
+            f"{path.name}: column(s) {', '.join(twice)} appear more than once in the header; "
+            "each column is allowed once"
+        )
     missing = [name for name in REQUIRED_COLUMNS if name not in header]
     if missing:
         found = ", ".join(header) if header else "none (empty file)"
@@ -275,81 +256,56 @@ def _columns_present(path: Path, reader: csv.DictReader) -> tuple[str, ...]:
     return tuple(name for name in STEP_LOG_COLUMNS if name in header)
 
 
-def _optional_values(row: dict, present: tuple[str, ...], line: int) -> dict:
-    """The row's values of the optional columns present."""
-    values: dict = {}
-    if "step" in present:
-        values["step"] = _parse_int(row["step"], "step", line)
-    if "occupant" in present:
-        name = (row["occupant"] or "").strip()
-        if not name:
-            raise ValueError(f"occupant: line {line} has an empty name")
-        values["occupant"] = name
-    if "valid" in present:
-        flag = _parse_int(row["valid"], "valid", line)
-        if flag not in (0, 1):
-            raise ValueError(f"valid: line {line} has {flag}; allowed are 0 and 1")
-        values["valid"] = bool(flag)
-    for name, actions in (("occupant_action", OCCUPANT_ACTIONS), ("shs_action", SHS_ACTIONS)):
-        if name in present:
-            values[name] = _parse_action(row[name], actions, name, line)
-    if "reward" in present:
-        values["reward"] = _parse_reading(row["reward"], "reward", line)
-    return values
-
-
-def _parse_row(row: dict, present: tuple[str, ...], line: int) -> tuple[int, dict | None]:
-    """(episode, the row's values), the values None for a row with an empty/NaN reading."""
-    episode = _parse_int(row["episode"], "episode", line)
-    if episode < 0:
-        raise ValueError(f"episode: line {line} has {episode}; allowed >= 0")
-    activity = _parse_int(row["activity"], "activity", line)
-    if not 0 <= activity < N_ACTIVITIES:
-        raise ValueError(f"activity: line {line} has {activity}; allowed are 0..{N_ACTIVITIES - 1}")
-    temperature = _parse_reading(row["temperature"], "temperature", line)
-    humidity = _parse_reading(row["humidity"], "humidity", line)
-    if math.isnan(temperature) or math.isnan(humidity):
-        return episode, None
-    if not (math.isfinite(temperature) and math.isfinite(humidity)):
-        raise ValueError(
-            f"line {line}: temperature {temperature} / humidity {humidity} must be finite"
-        )
-    values = {"episode": episode, "activity": activity, "temperature": temperature}
-    values["humidity"] = humidity
-    return episode, values | _optional_values(row, present, line)
+def _read_rows(path: Path, handle) -> tuple[tuple[str, ...], dict[str, list], set[int], int]:
+    """(columns present, kept values by column plus ``line``, episode ids seen, rows skipped)."""
+    reader = csv.DictReader(handle)
+    present = _columns_present(path, reader)
+    kept: dict[str, list] = {name: [] for name in (*present, "line")}
+    episodes_seen: set[int] = set()
+    skipped = 0
+    line = 1
+    for line, row in enumerate(reader, start=2):  # line 1 is the header
+        episode, values = parse_row(row, present, line)
+        episodes_seen.add(episode)
+        if values is None:
+            skipped += 1
+            continue
+        for name, value in (values | {"line": line}).items():
+            kept[name].append(value)
+    if line == 1:
+        raise ValueError(f"{path.name}: no rows after the header; a step log needs one row a step")
+    return present, kept, episodes_seen, skipped
 
 
 def read_step_log(path: str | os.PathLike) -> StepLog:
     """Read a step log CSV (see the module docstring for the columns).
 
     Raises FileNotFoundError if the file does not exist and ValueError for a missing required
-    column (listing the columns found) or a malformed value (naming the line, the column and the
-    value). Rows with an empty/NaN temperature or humidity are skipped and counted.
+    or a repeated column, a header without rows, a row whose field count differs from the
+    header's, or a malformed value (naming the line, the column and the value). Rows with an
+    empty/NaN temperature or humidity are skipped and counted; readings outside
+    :data:`inference.readings.PHYSICAL_RANGE` are refused, those outside ``MODEL_RANGE`` kept
+    and described in ``notes``. A UTF-8 byte-order mark is accepted.
     """
     path = Path(path)
-    with path.open(newline="") as handle:
-        reader = csv.DictReader(handle)
-        present = _columns_present(path, reader)
-        kept: dict[str, list] = {name: [] for name in present}
-        episodes_seen: set[int] = set()
-        skipped = 0
-        for line, row in enumerate(reader, start=2):  # line 1 is the header
-            episode, values = _parse_row(row, present, line)
-            episodes_seen.add(episode)
-            if values is None:
-                skipped += 1
-                continue
-            for name, value in values.items():
-                kept[name].append(value)
-
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as handle:
+            present, kept, episodes_seen, skipped = _read_rows(path, handle)
+    except UnicodeDecodeError as error:
+        raise ValueError(
+            f"{path.name}: not UTF-8 text ({error.reason} at byte {error.start})"
+        ) from None
+    except csv.Error as error:
+        raise ValueError(f"{path.name}: not a readable CSV file ({error})") from None
+    lines = np.asarray(kept.pop("line"), dtype=np.int64)
     arrays = {name: np.asarray(values, dtype=_DTYPES[name]) for name, values in kept.items()}
-    n_rows = len(kept["episode"])
+    notes = (unusual_readings(name, arrays[name], lines) for name in PHYSICAL_RANGE)
     return StepLog(
         episode=arrays["episode"],
         activity=arrays["activity"],
         temperature=arrays["temperature"],
         humidity=arrays["humidity"],
-        valid=arrays.get("valid", np.ones(n_rows, dtype=bool)),
+        valid=arrays.get("valid", np.ones(lines.size, dtype=bool)),
         step=arrays.get("step"),
         occupant=arrays.get("occupant"),
         occupant_action=arrays.get("occupant_action"),
@@ -358,13 +314,34 @@ def read_step_log(path: str | os.PathLike) -> StepLog:
         columns=present,
         episodes_seen=np.array(sorted(episodes_seen), dtype=np.int64),
         skipped_rows=skipped,
+        notes=tuple(note for note in notes if note is not None),
     )
+
+
+def _episode_labels(log: StepLog, episode_ids: np.ndarray) -> tuple[str, ...]:
+    """Each episode's occupant; ValueError naming an episode with several."""
+    names, code = np.unique(log.occupant.astype(str), return_inverse=True)
+    index = np.searchsorted(episode_ids, log.episode)
+    first = np.full(episode_ids.size, names.size)
+    np.minimum.at(first, index, code)
+    last = np.full(episode_ids.size, -1)
+    np.maximum.at(last, index, code)
+    several = np.flatnonzero(first != last)
+    if several.size:
+        episode = episode_ids[several[0]]
+        found = sorted(set(log.occupant[log.episode == episode]))
+        raise ValueError(
+            f"occupant: episode {episode} has several occupants ({', '.join(found)}); "
+            "an episode has one occupant"
+        )
+    return tuple(str(name) for name in names[first])
 
 
 def step_log_to_episodes(
     log: StepLog,
 ) -> tuple[EpisodeBatch, np.ndarray, tuple[str, ...] | None]:
-    """The valid observations of each episode, padded into one batch.
+    """The valid observations of each episode, padded into one batch (one pass, no loop over
+    episodes).
 
     Returns ``(episodes, episode_ids, occupant_labels)``: the batch has one row per episode id in
     increasing order, observations in step order (file order without a ``step`` column), padded
@@ -372,38 +349,28 @@ def step_log_to_episodes(
     log has no ``occupant`` column. Raises ValueError naming an episode that has no usable
     observation (every row invalid or missing a reading), or one with more than one occupant.
     """
-    usable = log.valid
     order = np.lexsort((log.step if log.step is not None else np.arange(log.n_rows), log.episode))
-    order = order[usable[order]]
+    order = order[log.valid[order]]
     episode_ids = log.episodes_seen
-    empty = np.setdiff1d(episode_ids, log.episode[order])
-    if empty.size:
+    index = np.searchsorted(episode_ids, log.episode[order])  # every id is in episodes_seen
+    counts = np.bincount(index, minlength=episode_ids.size)
+    if np.any(counts == 0):
+        empty = episode_ids[counts == 0]
         raise ValueError(
             f"episode {', '.join(str(e) for e in empty)}: no usable observation (every row is "
             f"invalid or misses a temperature/humidity reading); remove the episode or fix the log"
         )
-    rows_of_episode = [order[log.episode[order] == e] for e in episode_ids]
-    n_steps = max(rows.size for rows in rows_of_episode)
-    shape = (len(rows_of_episode), n_steps)
+    position = np.arange(order.size) - (np.cumsum(counts) - counts)[index]
+    shape = (episode_ids.size, int(counts.max()))
     activity = np.zeros(shape, dtype=np.int32)
     temperature = np.zeros(shape)  # padding is masked out; 0 keeps NaN away from gradients
     humidity = np.zeros(shape)
     mask = np.zeros(shape, dtype=bool)
-    for index, rows in enumerate(rows_of_episode):
-        activity[index, : rows.size] = log.activity[rows]
-        temperature[index, : rows.size] = log.temperature[rows]
-        humidity[index, : rows.size] = log.humidity[rows]
-        mask[index, : rows.size] = True
+    activity[index, position] = log.activity[order]
+    temperature[index, position] = log.temperature[order]
+    humidity[index, position] = log.humidity[order]
+    mask[index, position] = True
     episodes = episode_batch(activity, temperature, humidity, mask)
     if log.occupant is None:
         return episodes, episode_ids, None
-    labels = []
-    for episode in episode_ids:
-        names = sorted(set(log.occupant[log.episode == episode]))
-        if len(names) > 1:
-            raise ValueError(
-                f"occupant: episode {episode} has several occupants ({', '.join(names)}); "
-                "an episode has one occupant"
-            )
-        labels.append(names[0])
-    return episodes, episode_ids, tuple(labels)
+    return episodes, episode_ids, _episode_labels(log, episode_ids)

@@ -9,6 +9,7 @@ from bayes_home.steplog import (
     OCCUPANT_ACTIONS,
     SHS_ACTIONS,
     STEP_LOG_COLUMNS,
+    StepLog,
     read_step_log,
     step_log_to_episodes,
     write_step_log,
@@ -146,7 +147,17 @@ def test_missing_required_column_names_it_and_lists_found(tmp_path):
         ([0, -1, 26, 50], "activity: line 3 has -1"),
         (["x", 0, 26, 50], "episode: line 3 has 'x'"),
         ([0, 0, "warm", 50], "temperature: line 3 has 'warm'"),
-        ([0, 0, 26, "inf"], "must be finite"),
+        ([0, 0, 26, "inf"], r"humidity: line 3 has 'inf'; allowed 0..100 %RH"),
+        # Case 2: float32 overflow and physically absurd readings are refused, naming the line.
+        ([0, 0, "1e308", 50], r"temperature: line 3 has '1e308'; allowed -50..70 °C"),
+        ([0, 0, 500, 50], r"temperature: line 3 has '500'; allowed -50..70"),
+        ([0, 0, -60, 50], r"temperature: line 3 has '-60'"),
+        ([0, 0, 26, 150], r"humidity: line 3 has '150'; allowed 0..100 %RH"),
+        ([0, 0, 26, -1], r"humidity: line 3 has '-1'"),
+        (["1" + "0" * 30, 0, 26, 50], "episode: line 3 has '1000"),
+        # Case 8: a ragged row is named with its field count.
+        ([0, 0, 26], "line 3: 3 field.s. but the header has 4"),
+        ([0, 0, 26, 50, 7], "line 3: 5 field.s. but the header has 4"),
     ],
 )
 def test_read_rejects_malformed_rows(tmp_path, row, message):
@@ -194,3 +205,103 @@ def test_episode_with_two_occupants_is_rejected(tmp_path):
     write_step_log(path, columns)
     with pytest.raises(ValueError, match=r"episode 1 has several occupants \(b, c\)"):
         step_log_to_episodes(read_step_log(path))
+
+
+def test_readings_outside_the_model_range_are_kept_and_counted(tmp_path):
+    """Case 2: -25 °C or 80 %RH is possible in a real home, but outside what the model is for."""
+    path = tmp_path / "log.csv"
+    rows = [[0, 0, 26, 50], [0, 0, -25, 50], [0, 0, 35, 80], [0, 0, 24, 20]]
+    _write_rows(path, ["episode", "activity", "temperature", "humidity"], rows)
+    log = read_step_log(path)
+    assert log.n_rows == 4
+    assert log.notes == (
+        "temperature: 2 reading(s) outside 10..30 °C, the range the comfort model is meant for "
+        "(first: line 3, -25); kept",
+        "humidity: 2 reading(s) outside 30..70 %RH, the range the comfort model is meant for "
+        "(first: line 4, 80); kept",
+    )
+
+
+def test_a_duplicated_column_is_refused_naming_it(tmp_path):
+    path = tmp_path / "log.csv"
+    _write_rows(path, ["episode", "activity", "temperature", "humidity", "humidity"], [[0] * 5])
+    with pytest.raises(ValueError, match="column.s. humidity appear more than once"):
+        read_step_log(path)
+
+
+def test_a_utf8_byte_order_mark_is_accepted(tmp_path):
+    path = tmp_path / "log.csv"
+    path.write_bytes(b"\xef\xbb\xbfepisode,activity,temperature,humidity\r\n0,1,26,50\r\n")
+    log = read_step_log(path)
+    np.testing.assert_array_equal(log.episode, [0])
+    np.testing.assert_array_equal(log.activity, [1])
+
+
+def test_a_header_without_rows_is_refused(tmp_path):
+    path = tmp_path / "log.csv"
+    _write_rows(path, ["episode", "activity", "temperature", "humidity"], [])
+    with pytest.raises(ValueError, match="log.csv: no rows after the header"):
+        read_step_log(path)
+
+
+def test_text_that_is_not_utf8_is_refused(tmp_path):
+    path = tmp_path / "log.csv"
+    path.write_bytes(b"episode,activity,temperature,humidity\n0,0,\xff,50\n")
+    with pytest.raises(ValueError, match="log.csv: not UTF-8 text"):
+        read_step_log(path)
+
+
+def _episode_log(tmp_path, episode_rows: int, n_episodes: int):
+    """A log of ``n_episodes`` episodes of ``episode_rows`` rows, written in reverse step order."""
+    n = episode_rows * n_episodes
+    episode = np.arange(n) // episode_rows
+    step = episode_rows - 1 - np.arange(n) % episode_rows
+    path = tmp_path / "log.csv"
+    rows = [
+        [e, s, "ab"[e % 2], s % 3, 20 + 0.25 * (i % 40), 50]
+        for i, (e, s) in enumerate(zip(episode, step, strict=True))
+    ]
+    _write_rows(path, ["episode", "step", "occupant", "activity", "temperature", "humidity"], rows)
+    return read_step_log(path)
+
+
+def test_episodes_match_a_loop_over_episodes(tmp_path):
+    """Case 12: the one-pass padding equals the per-episode loop it replaced."""
+    log = _episode_log(tmp_path, 3, 4)
+    episodes, ids, labels = step_log_to_episodes(log)
+    assert labels == ("a", "b", "a", "b")
+    for index, episode in enumerate(ids):
+        rows = np.flatnonzero(log.episode == episode)
+        rows = rows[np.argsort(log.step[rows])]
+        np.testing.assert_array_equal(
+            np.asarray(episodes.temperature)[index], log.temperature[rows]
+        )
+        np.testing.assert_array_equal(np.asarray(episodes.activity)[index], log.activity[rows])
+
+
+def test_episodes_take_linear_time():
+    """Case 12: 20,000 two-row episodes are padded in well under a second (the loop over
+    episodes took about 20 s); 1 s leaves room for a loaded machine."""
+    import time
+
+    n = 40_000
+    episode = np.arange(n) // 2
+    log = StepLog(
+        episode=episode,
+        activity=np.zeros(n, dtype=np.int32),
+        temperature=np.full(n, 24.0),
+        humidity=np.full(n, 50.0),
+        valid=np.ones(n, dtype=bool),
+        step=np.arange(n) % 2,
+        occupant=np.array(["ab"[e % 2] for e in episode], dtype=object),
+        occupant_action=None,
+        shs_action=None,
+        reward=None,
+        columns=("episode", "step", "occupant", "activity", "temperature", "humidity"),
+        episodes_seen=np.arange(n // 2),
+        skipped_rows=0,
+    )
+    start = time.perf_counter()
+    episodes, _, labels = step_log_to_episodes(log)
+    assert time.perf_counter() - start < 1.0
+    assert np.asarray(episodes.mask).shape == (n // 2, 2) and len(labels) == n // 2
