@@ -173,7 +173,11 @@ def _site_values(preferences: Preferences) -> dict[str, np.ndarray]:
 def _chain_initial_params(
     key: Array, start: Preferences, model, episodes: EpisodeBatch, config: NutsConfig
 ) -> dict[str, Array]:
-    """Unconstrained starting points, one jittered copy of ``start`` per chain (leading axis)."""
+    """Unconstrained starting points, one jittered copy of ``start`` per chain.
+
+    With several chains every site has a leading chain axis; numpyro expects a single chain's
+    starting point without one, so with ``num_chains == 1`` that chain's point is returned as is.
+    """
     floor = np.asarray(config.prior.std_floor)
     per_chain = []
     for chain_key in jax.random.split(key, config.num_chains):
@@ -186,6 +190,8 @@ def _chain_initial_params(
         order = np.argsort(mean[:, 0, 0], kind="stable")
         values = _site_values(Preferences(mean=mean[order], std=jittered_std[order]))
         per_chain.append(unconstrain_fn(model, (episodes,), {}, values))
+    if config.num_chains == 1:
+        return per_chain[0]
     return jax.tree.map(lambda *arrays: jnp.stack(arrays), *per_chain)
 
 

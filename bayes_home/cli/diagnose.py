@@ -2,7 +2,6 @@
 
 import argparse
 import os
-import tempfile
 from pathlib import Path
 
 import jax
@@ -12,6 +11,7 @@ import pandas as pd
 from bayes_home.steplog import read_step_log, step_log_to_episodes
 from inference.diagnostic_plots import plot_posterior, plot_ppc, plot_trace
 from inference.diagnostics import CHAIN_METHODS, CI_PROB, NutsConfig, run_diagnostics
+from inference.files import check_output_folder, create_temporary, output_target
 
 __all__ = ["OUTPUT_FILES", "add_parser", "run_diagnose", "write_outputs"]
 
@@ -48,15 +48,15 @@ def write_outputs(result, key, episodes, out_dir: str | os.PathLike) -> list[Pat
 
     Each file is first written to a temporary name inside ``out_dir``; only when all six exist
     are they renamed (``os.replace``) to their final names. On an error the temporaries are
-    removed and no output file is created or replaced.
+    removed and no output file is created or replaced. Modes and symlinks as ``atomic_write``:
+    a new file gets ``0o666 & ~umask``, a replaced one keeps its mode, a symlink's target is
+    replaced (its temporary staged in the target's folder).
     """
     out_dir = Path(out_dir)
     staged: dict[str, Path] = {}
 
     def stage(name: str) -> Path:
-        handle, temporary = tempfile.mkstemp(dir=out_dir, prefix=f".{name}.", suffix=".tmp")
-        os.close(handle)
-        staged[name] = Path(temporary)
+        staged[name] = create_temporary(output_target(out_dir / name))
         return staged[name]
 
     figures = {
@@ -72,7 +72,7 @@ def write_outputs(result, key, episodes, out_dir: str | os.PathLike) -> list[Pat
         for name, figure in figures.items():
             figure.savefig(stage(name), format="png", dpi=110)
         for name, temporary in staged.items():
-            os.replace(temporary, out_dir / name)
+            os.replace(temporary, output_target(out_dir / name))
     except BaseException:
         for temporary in staged.values():
             temporary.unlink(missing_ok=True)
@@ -85,6 +85,7 @@ def write_outputs(result, key, episodes, out_dir: str | os.PathLike) -> list[Pat
 
 def run_diagnose(args: argparse.Namespace) -> int:
     """``diagnose``: fit, summarise, plot and compare; print the summary."""
+    check_output_folder(args.out, "--out", files=OUTPUT_FILES)  # before minutes of MCMC
     log = read_step_log(args.log)
     episodes, episode_ids, labels = step_log_to_episodes(log)
     n_occupants = args.occupant_count

@@ -9,6 +9,8 @@ steps) in ``tests/inference/test_diagnostics.py``.
 
 import contextlib
 import io
+import os
+import stat
 
 import jax
 import matplotlib.pyplot as plt
@@ -86,26 +88,82 @@ def test_loo_table_compares_both_representations(diagnosed):
     assert {"elpd", "elpd_diff", "dse", "weight"} <= set(loo.columns)
 
 
-def test_a_failed_write_leaves_no_file(diagnosed, tmp_path, monkeypatch):
+def test_a_single_chain_runs(diagnosed, tmp_path):
     folder, _, _ = diagnosed
+    options = ["--chains", "1", "--draws", str(DRAWS), "--warmup", "10", "--no-progress"]
+    with contextlib.redirect_stdout(io.StringIO()):
+        code = main(["diagnose", str(folder / "log.csv"), "--out", str(tmp_path), *options])
+    assert code == 0
+    tree = xr.open_datatree(tmp_path / "posterior.nc", engine="h5netcdf")
+    assert tree["posterior"][IDENTITY_VARIABLE].shape == (1, DRAWS, len(LABELS), 2)
+
+
+def _stored_result(folder, loo=None):
+    """The fixture run's outputs as a DiagnosticsResult (``loo`` replaced if given) and its
+    episodes, for ``write_outputs``."""
+    tree = xr.open_datatree(folder / "out" / "posterior.nc", engine="h5netcdf")
+    summary = pd.read_csv(folder / "out" / "summary.csv", index_col="parameter")
+    if loo is None:
+        loo = pd.read_csv(folder / "out" / "loo.csv", index_col="model")
+    result = DiagnosticsResult(posterior=tree, posterior_4d=tree, summary=summary, loo=loo)
+    activity = np.repeat(np.arange(3), 40)[None].repeat(20, 0)
+    observed = tree["observed_data"]
+    episodes = episode_batch(activity, observed["temperature"].values, observed["humidity"].values)
+    return result, episodes
+
+
+@pytest.fixture
+def no_plots(monkeypatch):
     for name in ("plot_trace", "plot_posterior", "plot_ppc"):  # rendering is tested above
         monkeypatch.setattr(diagnose, name, lambda *args, **kwargs: plt.figure())
 
+
+def test_a_failed_write_leaves_no_file(diagnosed, tmp_path, no_plots):
     class BrokenTable:
         def to_csv(self, *args, **kwargs):
             raise OSError("disk full")
 
-    tree = xr.open_datatree(folder / "out" / "posterior.nc", engine="h5netcdf")
-    summary = pd.read_csv(folder / "out" / "summary.csv", index_col="parameter")
-    result = DiagnosticsResult(
-        posterior=tree, posterior_4d=tree, summary=summary, loo=BrokenTable()
-    )
-    activity = np.repeat(np.arange(3), 40)[None].repeat(20, 0)
-    observed = tree["observed_data"]
-    episodes = episode_batch(activity, observed["temperature"].values, observed["humidity"].values)
+    result, episodes = _stored_result(diagnosed[0], loo=BrokenTable())
     with pytest.raises(OSError, match="disk full"):
         write_outputs(result, jax.random.key(0), episodes, tmp_path / "out")
     assert list((tmp_path / "out").iterdir()) == []
+
+
+def test_outputs_get_the_umask_keep_a_mode_and_follow_a_symlink(diagnosed, tmp_path, no_plots):
+    out, elsewhere = tmp_path / "out", tmp_path / "elsewhere"
+    out.mkdir()
+    elsewhere.mkdir()
+    (out / "summary.csv").write_text("old")
+    (out / "summary.csv").chmod(0o640)
+    (out / "loo.csv").symlink_to(elsewhere / "loo.csv")
+    result, episodes = _stored_result(diagnosed[0])
+    previous = os.umask(0o022)
+    try:
+        write_outputs(result, jax.random.key(0), episodes, out)
+    finally:
+        os.umask(previous)
+    modes = {name: stat.S_IMODE(os.stat(out / name).st_mode) for name in OUTPUT_FILES}
+    assert modes == {name: 0o640 if name == "summary.csv" else 0o644 for name in OUTPUT_FILES}
+    assert (out / "loo.csv").is_symlink() and (elsewhere / "loo.csv").read_text().startswith(
+        "model"
+    )
+    assert [p.name for p in elsewhere.iterdir()] == ["loo.csv"]  # no temporary left
+
+
+@pytest.mark.parametrize("bad", ["file", "file/sub", "folder_named_summary"])
+def test_an_unwritable_out_is_refused_before_the_fit(bad, diagnosed, tmp_path, capsys, monkeypatch):
+    def no_fit(*args, **kwargs):
+        raise AssertionError("the fit started")
+
+    monkeypatch.setattr(diagnose, "run_diagnostics", no_fit)
+    (tmp_path / "file").write_text("x")
+    (tmp_path / "folder_named_summary" / "summary.csv").mkdir(parents=True)
+    out = tmp_path / bad
+    code = main(["diagnose", str(diagnosed[0] / "log.csv"), "--out", str(out), *TINY])
+    assert code == 2
+    error = capsys.readouterr().err
+    assert error.startswith(f"bayes-home diagnose: error: --out {out}: ")
+    assert error.count("\n") == 1
 
 
 def test_occupants_are_required_without_labels(capsys, tmp_path):
