@@ -1,12 +1,15 @@
 """Reading and writing a pool of known occupants' preferences as JSON.
 
-Format (a 4d pool has lists of length 1; 12d lists of length 3, one entry per activity)::
+Format (a 4d pool has lists of length 1; 12d lists of length 3, one entry per activity; no other
+length is accepted)::
 
     {"occupants": [{"name": "a",
                     "temperature": {"mean": [m0, m1, m2], "std": [s0, s1, s2]},
                     "humidity": {"mean": [...], "std": [...]}}]}
 
-Temperatures in degC, humidities in %RH.
+Temperatures in degC, humidities in %RH. Means must lie in
+:data:`inference.readings.PHYSICAL_RANGE` and every std in (0, ``MAX_STD``]: a std of 1e300 would
+overflow float32 and make every reading equally likely.
 """
 
 import json
@@ -18,7 +21,8 @@ from typing import NamedTuple
 import numpy as np
 
 from inference.files import atomic_write
-from models import Preferences, validated_preferences
+from inference.readings import MAX_STD, PHYSICAL_RANGE, UNITS, outside
+from models import REPRESENTATIONS, Preferences, validated_preferences
 
 __all__ = ["Pool", "load_pool", "pool_from_dict", "pool_to_dict", "save_pool"]
 
@@ -33,6 +37,33 @@ class Pool(NamedTuple):
     preferences: Preferences
 
 
+def _is_finite_number(value) -> bool:
+    """A JSON number that is finite as a float (an integer of 400 digits is not)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+_LIST_LENGTHS = frozenset(REPRESENTATIONS.values())
+_LENGTHS_TEXT = ", ".join(f"{n} for {name}" for name, n in sorted(REPRESENTATIONS.items()))
+
+
+def _check_range(field: str, values: list, variable: str, statistic: str) -> None:
+    """Means inside the physical range of the variable; std in (0, MAX_STD]."""
+    if statistic == "mean":
+        low, high = PHYSICAL_RANGE[variable]
+        if outside(np.asarray(values, dtype=float), (low, high)).any():
+            raise ValueError(f"{field}={values!r}: allowed {low:g}..{high:g} {UNITS[variable]}")
+    elif not all(0 < v <= MAX_STD[variable] for v in values):
+        raise ValueError(
+            f"{field}={values!r}: every std must be > 0 and at most {MAX_STD[variable]:g} "
+            f"{UNITS[variable]} (the width of the physical range)"
+        )
+
+
 def _entry_values(entry: dict, index: int, name: str) -> np.ndarray:
     """One occupant's (n_activities, 2, 2) values [activity, variable, mean/std], checked."""
     columns = []
@@ -45,19 +76,15 @@ def _entry_values(entry: dict, index: int, name: str) -> np.ndarray:
             field = f"occupant {name!r} (#{index}) {variable}.{statistic}"
             if not isinstance(values, list) or not values:
                 raise ValueError(f"{field}={values!r}: expected a non-empty list of numbers")
-            if not all(
-                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-                for v in values
-            ):
+            if not all(_is_finite_number(v) for v in values):
                 raise ValueError(f"{field}={values!r}: expected finite numbers")
-            if statistic == "std" and min(values) <= 0:
-                raise ValueError(f"{field}={values!r}: every std must be > 0")
+            _check_range(field, values, variable, statistic)
             columns.append(values)
-    lengths = {len(values) for values in columns}
-    if len(lengths) != 1:
+    lengths = [len(values) for values in columns]
+    if len(set(lengths)) != 1 or lengths[0] not in _LIST_LENGTHS:
         raise ValueError(
-            f"occupant {name!r} (#{index}): lists of lengths {[len(v) for v in columns]}; "
-            "all must have the same length (1 for 4d, 3 for 12d)"
+            f"occupant {name!r} (#{index}): lists of lengths {lengths}; "
+            f"all must have the same length ({_LENGTHS_TEXT})"
         )
     # columns: T.mean, T.std, H.mean, H.std -> (n_activities, variable, statistic)
     return np.asarray(columns, dtype=float).T.reshape(-1, 2, 2)
@@ -121,9 +148,10 @@ def pool_to_dict(pool: Pool) -> dict:
 def load_pool(path: str | os.PathLike) -> Pool:
     """Read a pool JSON file; ValueError on malformed JSON or content."""
     try:
-        document = json.loads(Path(path).read_text())
-    except json.JSONDecodeError as error:
-        raise ValueError(f"pool file {os.fspath(path)!r}: malformed JSON ({error})") from error
+        document = json.loads(Path(path).read_text(encoding="utf-8-sig"))
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as error:
+        reason = "nested too deeply" if isinstance(error, RecursionError) else error
+        raise ValueError(f"pool file {os.fspath(path)!r}: malformed JSON ({reason})") from None
     return pool_from_dict(document)
 
 

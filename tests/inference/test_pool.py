@@ -61,6 +61,23 @@ def broken(change):
     return document
 
 
+def lengths(n):
+    """Every list of occupant 'a' with ``n`` values."""
+
+    def change(document):
+        for variable in ("temperature", "humidity"):
+            block = document["occupants"][0][variable]
+            for statistic in ("mean", "std"):
+                block[statistic] = [block[statistic][0]] * n
+
+    return broken(change)
+
+
+def setting(variable, statistic, value):
+    """Occupant 'a' with its first ``variable.statistic`` set to ``value``."""
+    return broken(lambda d: d["occupants"][0][variable][statistic].__setitem__(0, value))
+
+
 @pytest.mark.parametrize(
     ("document", "message"),
     [
@@ -73,6 +90,15 @@ def broken(change):
         (broken(lambda d: d["occupants"][0]["humidity"]["std"].__setitem__(0, -1)), "> 0"),
         (broken(lambda d: d["occupants"][0]["humidity"]["mean"].pop()), "lengths \\[3, 3, 2, 3\\]"),
         (broken(lambda d: d["occupants"][1].__setitem__("name", "a")), "duplicate name 'a'"),
+        # Case 3: only 1 (4d) or 3 (12d) values per list.
+        (lengths(2), r"lengths \[2, 2, 2, 2\]; .*\(3 for 12d, 1 for 4d\)"),
+        (lengths(4), r"lengths \[4, 4, 4, 4\]"),
+        # Case 2: a std that overflows float32, or means outside the physical range.
+        (setting("temperature", "std", 1e300), r"'a'.*temperature.std.*at most 120 °C"),
+        (setting("humidity", "std", 101.0), r"humidity.std.*at most 100 %RH"),
+        (setting("temperature", "mean", 502.9), r"temperature.mean=.*allowed -50..70 °C"),
+        (setting("humidity", "mean", -0.5), r"humidity.mean=.*allowed 0..100 %RH"),
+        (setting("humidity", "mean", 10**400), "expected finite numbers"),
         (broken(lambda d: d["occupants"][1].__setitem__("name", 3)), "occupant #1: 'name'=3"),
         (
             broken(lambda d: d["occupants"][0]["temperature"]["mean"].__setitem__(0, "hot")),
@@ -116,3 +142,10 @@ def test_failed_save_keeps_existing_file(tmp_path):
         save_pool(invalid, path)
     assert path.read_text() == before
     assert [p.name for p in tmp_path.iterdir()] == ["pool.json"]
+
+
+def test_a_pool_file_that_is_not_utf8_is_malformed(tmp_path):
+    path = tmp_path / "pool.json"
+    path.write_bytes(b'{"occupants": "\xff"}')
+    with pytest.raises(ValueError, match="malformed JSON"):
+        load_pool(path)
