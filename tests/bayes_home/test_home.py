@@ -492,4 +492,3 @@ def test_a_step_that_is_not_live_teaches_nothing():
     )
     before, after = learn_repeatedly(experience)
     assert changed_entries(before, after) == {"root": 0, "activity": 0, "setting": 0}
-
