@@ -10,9 +10,13 @@ summary, tables, figures and printed table are made from the finished units: an
   three experiments, and a cached file is used only if it was trained with exactly the
   requested configuration. A cell with N occupants gets the first N of them (each occupant
   learns alone from its own key, so these are exactly the N trained on their own).
-- **Units** are saved atomically to ``OUT/<experiment>/units/<name>.npz`` with their record as
-  they finish. ``resume`` reuses a saved unit whose record matches (any other is recomputed);
-  running only some units reuses the saved ones of the others for the summary.
+- **Units** are saved atomically to ``OUT/<experiment>/units/<name>.npz`` with their record
+  and the code version that made them (``experiments.unit_files``: git revision, dirty flag, a
+  digest of the uncommitted changes) as they finish. ``resume`` reuses a saved unit whose record
+  and code version both match; any other is recomputed, and one made by other code is named on
+  stderr with both versions. Running only some units reuses the saved ones of the others for
+  the summary (those of other code are left out, with the same message). The code version is
+  not part of the results: ``summary.json`` does not change with it.
 - Pending units run one after the other in the declared order, or ``workers`` at a time in
   threads (JAX releases the interpreter while it computes).
 - The outputs: ``summary.json``, the CSV tables, the figures and ``run.json`` (resolved config,
@@ -26,6 +30,7 @@ import dataclasses
 import functools
 import io
 import json
+import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -34,7 +39,6 @@ from typing import Any, NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from bayes_home.config import HomeConfig, OccupantSpec, SimulationConfig, TrainingConfig
 from bayes_home.occupants import (
@@ -45,6 +49,7 @@ from bayes_home.occupants import (
 )
 from bayes_home.provenance import run_metadata, write_run_metadata
 from experiments.seeds import stream_keys, stream_seed
+from experiments.unit_files import code_version, load_unit, read_unit, save_unit
 from inference.files import atomic_write
 
 __all__ = [
@@ -53,6 +58,7 @@ __all__ = [
     "Experiment",
     "ExperimentSettings",
     "Unit",
+    "code_version",
     "csv_bytes",
     "first_occupants",
     "load_unit",
@@ -190,26 +196,7 @@ def unit_record(
     }
 
 
-# -- unit files ------------------------------------------------------------------------------
-
-
-def save_unit(path: Path, record: Mapping[str, Any], result: NamedTuple) -> None:
-    """Save a unit's arrays (a NamedTuple of arrays) with its settings record, atomically."""
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, record=json.dumps(record, sort_keys=True), **result._asdict())
-    atomic_write(path, buffer.getvalue())
-
-
-def load_unit(path: Path, record: Mapping[str, Any], result_type: type):
-    """The unit stored at ``path`` if it exists and was made with ``record``; else None."""
-    if not path.exists():
-        return None
-    with np.load(path) as data:
-        if str(data["record"]) != json.dumps(record, sort_keys=True):
-            return None
-        if not set(result_type._fields) <= set(data.files):
-            return None
-        return result_type(**{name: data[name] for name in result_type._fields})
+# -- tables ----------------------------------------------------------------------------------
 
 
 def csv_bytes(rows: list[dict[str, Any]]) -> bytes:
@@ -227,15 +214,24 @@ def csv_bytes(rows: list[dict[str, Any]]) -> bytes:
 
 
 def _finished(
-    units: Sequence[Unit], folder: Path, selected: Sequence[Unit], resume: bool
+    units: Sequence[Unit],
+    folder: Path,
+    selected: Sequence[Unit],
+    resume: bool,
+    code: Mapping[str, Any],
 ) -> dict[str, Any]:
-    """The saved units to reuse: every matching one when resuming, else the unselected ones."""
+    """The saved units to reuse: every matching one when resuming, else the unselected ones.
+    A saved unit of other code is named on stderr: recomputed if selected, else left out."""
     finished = {}
     for unit in units:
         if resume or unit not in selected:
-            stored = load_unit(folder / f"{unit.name}.npz", unit.record, unit.result_type)
+            path = folder / f"{unit.name}.npz"
+            stored, stale = read_unit(path, unit.record, unit.result_type, code)
             if stored is not None:
                 finished[unit.name] = stored
+            elif stale is not None:
+                fate = "recomputing it" if unit in selected else "left out of the summary"
+                print(f"unit {unit.name}: {stale}: {fate}", file=sys.stderr)
     return finished
 
 
@@ -287,7 +283,8 @@ def run_units(
         raise ValueError(f"units={sorted(set(selected) - set(known))}: allowed {sorted(known)}")
     chosen = [unit for unit in units if selected is None or unit.name in selected]
     unit_folder = folder / UNIT_FOLDER
-    results = _finished(units, unit_folder, chosen, resume)
+    code = code_version()  # the code that runs now (its modules are already imported)
+    results = _finished(units, unit_folder, chosen, resume, code)
     reused = sorted(unit.name for unit in chosen if unit.name in results)
     if reused:
         echo(f"resuming: reusing finished unit(s) {', '.join(reused)}")
@@ -308,7 +305,7 @@ def run_units(
         def run(unit: Unit) -> tuple[Unit, Any]:
             occupants = [first_occupants(t, unit.n_occupants) for t in trained[unit.band]]
             result = unit.run(occupants)
-            save_unit(unit_folder / f"{unit.name}.npz", unit.record, result)
+            save_unit(unit_folder / f"{unit.name}.npz", unit.record, result, code)
             return unit, result
 
         for unit, result in _completed(pending, run, workers):

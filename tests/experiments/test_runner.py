@@ -6,14 +6,18 @@ the compiled chunk ``test_exp_a`` shares), trained once and then read from the c
 """
 
 import json
+import re
 from typing import NamedTuple
 
 import numpy as np
 import pytest
 
 from bayes_home.config import TrainingConfig
+from bayes_home.provenance import run_metadata
+from experiments import runner
 from experiments.exp_a import ExpAConfig
 from experiments.runner import Experiment, Unit, run_experiment, run_units
+from experiments.unit_files import code_version
 
 SETTINGS = ExpAConfig(
     seeds=1, first_seed=4, occupant_training=TrainingConfig(episodes=25, chunk_episodes=25)
@@ -41,6 +45,21 @@ def cheap_unit(name: str, calls: list[str], record=None, n: int = 2) -> Unit:
 
 def run(units, folder, **options):
     return run_units(units, SETTINGS, folder.parent, folder, progress=False, **options)
+
+
+CLEAN = {"git_revision": "a" * 40, "dirty": False, "changes": None}
+
+
+@pytest.fixture(autouse=True)
+def code(monkeypatch):
+    """The code version the runner sees, pinned (a commit elsewhere during a test must not
+    count as a code change); ``code.now = {...}`` changes it."""
+
+    class Pinned:
+        now = CLEAN
+
+    monkeypatch.setattr(runner, "code_version", lambda: Pinned.now)
+    return Pinned
 
 
 @pytest.fixture
@@ -126,3 +145,83 @@ def test_run_experiment_writes_the_declared_outputs(tmp_path):
     assert record["config"]["occupant_training"]["episodes"] == 25
     assert printed == ["a = 1.0", f"wrote {folder}: summary.json, table.csv, run.json, units/"]
     assert (tmp_path / "occupants").is_dir()  # the occupant cache lies beside the experiments
+
+
+def test_the_code_version_is_the_revision_run_json_records():
+    version = code_version()
+    recorded = run_metadata({}, [], [])["git_revision"]
+    if recorded is None:  # not a git checkout: nothing to compare, every such run matches
+        assert version == {"git_revision": None, "dirty": False, "changes": None}
+        return
+    assert re.fullmatch(r"[0-9a-f]{40}", version["git_revision"])
+    assert recorded == version["git_revision"] + ("+dirty" if version["dirty"] else "")
+    assert (version["changes"] is not None) == version["dirty"]
+
+
+@pytest.mark.parametrize(
+    "later",
+    [
+        {"git_revision": "b" * 40, "dirty": False, "changes": None},  # a new commit
+        {"git_revision": "a" * 40, "dirty": True, "changes": "0123"},  # uncommitted edits
+    ],
+)
+def test_resume_recomputes_a_unit_made_by_other_code(folder, code, capsys, later):
+    calls = []
+    run([cheap_unit("u", calls)], folder)
+    code.now = later
+    results = run([cheap_unit("u", calls)], folder, resume=True)
+    assert calls == ["u", "u"] and results["u"].value.tolist() == [1.0]
+    message = capsys.readouterr().err
+    assert message.startswith(f"unit u: computed by code {'a' * 40} (clean), the code is now ")
+    assert message.rstrip().endswith(": recomputing it") and message.count("\n") == 1
+    run([cheap_unit("u", calls)], folder, resume=True)  # saved again by the new code: reused
+    assert calls == ["u", "u"]
+
+
+def test_dirty_trees_match_only_with_the_same_changes(folder, code, capsys):
+    calls = []
+    code.now = {"git_revision": "a" * 40, "dirty": True, "changes": "0123"}
+    run([cheap_unit("u", calls)], folder)
+    run([cheap_unit("u", calls)], folder, resume=True)
+    assert calls == ["u"]  # the same uncommitted changes: reused
+    code.now = {"git_revision": "a" * 40, "dirty": True, "changes": "4567"}
+    run([cheap_unit("u", calls)], folder, resume=True)
+    assert calls == ["u", "u"]
+    assert "uncommitted changes 0123, the code is now " in capsys.readouterr().err
+
+
+def test_a_unit_saved_without_a_code_version_is_recomputed(folder, capsys):
+    (folder / "units").mkdir(parents=True)
+    record = json.dumps({"name": "u"}, sort_keys=True)
+    np.savez(folder / "units" / "u.npz", record=record, value=[9.0], occupants=[2])
+    calls = []
+    results = run([cheap_unit("u", calls)], folder, resume=True)
+    assert calls == ["u"] and results["u"].value.tolist() == [1.0]
+    assert "unit u: saved without a code revision" in capsys.readouterr().err
+
+
+def test_an_unselected_unit_of_other_code_is_left_out(folder, code, capsys):
+    calls = []
+    run([cheap_unit("a", calls), cheap_unit("b", calls)], folder)
+    code.now = {"git_revision": "b" * 40, "dirty": False, "changes": None}
+    results = run([cheap_unit("a", calls), cheap_unit("b", calls)], folder, selected=["b"])
+    assert set(results) == {"b"}
+    assert "unit a: computed by code" in capsys.readouterr().err
+
+
+def test_a_recomputed_summary_is_identical_and_holds_no_revision(tmp_path, code):
+    experiment = Experiment(
+        folder="exp_x",
+        units=[cheap_unit("a", [])],
+        summary=lambda results: {"a": float(results["a"].value[0])},
+        tables=lambda summary: {},
+        figures=lambda summary, results, folder: [],
+        text=lambda summary: "",
+    )
+    options = {"progress": False, "echo": lambda text: None}
+    run_experiment(experiment, SETTINGS, tmp_path, **options)
+    first = (tmp_path / "exp_x" / "summary.json").read_bytes()
+    code.now = {"git_revision": "b" * 40, "dirty": True, "changes": "89ab"}
+    run_experiment(experiment, SETTINGS, tmp_path, resume=True, **options)
+    assert (tmp_path / "exp_x" / "summary.json").read_bytes() == first
+    assert b"aaaa" not in first and b"bbbb" not in first
