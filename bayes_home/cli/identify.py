@@ -2,6 +2,8 @@
 
 import argparse
 import json
+import math
+import sys
 
 import numpy as np
 
@@ -18,6 +20,7 @@ from inference import (
     load_pool,
     save_pool,
 )
+from inference.files import check_output_file
 from models import REPRESENTATIONS
 
 __all__ = ["add_parser", "run_fit_pool", "run_identify"]
@@ -44,7 +47,10 @@ Examples:
 
 With --json the output is exactly
   {{"episodes": [{{"episode": 0, "belief": {{"a": 0.99, "b": 0.01}}, "identified": "a",
-                 "new_occupant": false, "score": 0.02}}]}}"""
+                 "new_occupant": false, "score": 0.02}}]}}
+A belief or score that is not a finite number is written null (JSON has no Infinity or NaN).
+Notes on the log (readings outside the range the comfort model is meant for: 10..30 degC,
+30..70 %RH) go to stderr; readings outside -50..70 degC or 0..100 %RH are refused."""
 
 _FIT_POOL_EPILOG = f"""{_POOL_HELP}
 
@@ -55,6 +61,12 @@ Example:
   bayes-home fit-pool log.csv -o pool.json --representation 12d"""
 
 
+def _json_number(value) -> float | None:
+    """A finite float, or None (JSON null) for inf and NaN, which JSON cannot hold."""
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
 def _identification_document(pool: Pool, episode_ids, result: EpisodeIdentification) -> dict:
     """The ``--json`` document."""
     return {
@@ -62,11 +74,12 @@ def _identification_document(pool: Pool, episode_ids, result: EpisodeIdentificat
             {
                 "episode": int(episode),
                 "belief": {
-                    name: float(p) for name, p in zip(pool.names, result.belief[i], strict=True)
+                    name: _json_number(p)
+                    for name, p in zip(pool.names, result.belief[i], strict=True)
                 },
                 "identified": pool.names[result.identified[i]],
                 "new_occupant": bool(result.new_occupant[i]),
-                "score": float(result.score[i]),
+                "score": _json_number(result.score[i]),
             }
             for i, episode in enumerate(episode_ids)
         ]
@@ -109,10 +122,18 @@ def _print_table(pool: Pool, episode_ids, labels, result: EpisodeIdentification,
     print(summary)
 
 
+def _read_log(path, command: str):
+    """The step log, its notes (readings outside the model's range) printed to stderr."""
+    log = read_step_log(path)
+    for note in log.notes:
+        print(f"bayes-home {command}: note: {note}", file=sys.stderr)
+    return log
+
+
 def run_identify(args: argparse.Namespace) -> int:
     """``identify``: print each episode's final belief, identity and new-occupant decision."""
     pool = load_pool(args.pool)
-    log = read_step_log(args.log)
+    log = _read_log(args.log, "identify")
     episodes, episode_ids, labels = step_log_to_episodes(log)
     result = identify_episodes(
         pool,
@@ -123,7 +144,7 @@ def run_identify(args: argparse.Namespace) -> int:
         threshold=args.threshold,
     )
     if args.json:
-        print(json.dumps(_identification_document(pool, episode_ids, result)))
+        print(json.dumps(_identification_document(pool, episode_ids, result), allow_nan=False))
         return 0
     if log.skipped_rows:
         print(f"skipped {log.skipped_rows} row(s) with a missing temperature or humidity")
@@ -133,7 +154,8 @@ def run_identify(args: argparse.Namespace) -> int:
 
 def run_fit_pool(args: argparse.Namespace) -> int:
     """``fit-pool``: estimate the pool from a log labelled by occupant and write it."""
-    log = read_step_log(args.log)
+    check_output_file(args.output, "-o/--output")
+    log = _read_log(args.log, "fit-pool")
     if log.occupant is None:
         raise ValueError(
             f"{args.log}: no 'occupant' column; fit-pool needs logs labelled by occupant "

@@ -120,12 +120,17 @@ def test_missing_readings_are_skipped(files, capsys, tmp_path):
     assert "identified correctly 6/6" in table
 
 
-def _bad_pool_text(std_temperature: float) -> str:
+_LOG_HEADER = "episode,activity,temperature,humidity\n"
+
+
+def _bad_pool_text(std_temperature: float, n_values: int = 3) -> str:
     entry = {
         "name": "a",
         "temperature": {"mean": [26.0, 24.0, 22.0], "std": [std_temperature, 0.7, 0.7]},
         "humidity": {"mean": [50.0, 50.0, 50.0], "std": [1.2, 1.2, 1.2]},
     }
+    for block in (entry["temperature"], entry["humidity"]):
+        block["mean"], block["std"] = block["mean"][:n_values], block["std"][:n_values]
     return json.dumps({"occupants": [entry]})
 
 
@@ -142,6 +147,16 @@ def _bad_pool_text(std_temperature: float) -> str:
             "episode,activity,temperature,humidity,valid\n0,0,26,50,1\n1,0,26,50,0\n1,1,,50,1\n",
             "episode 1: no usable observation",
         ),
+        # Case 2: float32 overflow and absurd readings; a pool std beyond float32.
+        (None, _LOG_HEADER + "0,0,1e308,50\n", "temperature: line 2 has '1e308'"),
+        (None, _LOG_HEADER + "0,0,26,150\n", "humidity: line 2 has '150'"),
+        (_bad_pool_text(1e300), None, "at most 120 °C"),
+        # Case 3: two values per activity list.
+        (_bad_pool_text(0.7, n_values=2), None, "lengths [2, 2, 2, 2]"),
+        # Case 8: CSV faults.
+        (None, "episode,activity,temperature,humidity,humidity\n0,0,26,50,50\n", "humidity appear"),
+        (None, _LOG_HEADER, "no rows after the header"),
+        (None, _LOG_HEADER + "0,0,26\n", "line 2: 3 field(s) but the header has 4"),
     ],
 )
 def test_identify_bad_input_exits_2_naming_the_problem(
@@ -230,3 +245,50 @@ def test_fit_pool_needs_the_occupant_column(capsys, tmp_path):
     assert code == 2
     assert "no 'occupant' column" in err
     assert not output.exists()
+
+
+def test_identify_accepts_a_byte_order_mark_and_notes_unusual_readings(files, capsys, tmp_path):
+    """Case 8 (BOM) and case 2 (readings outside 10..30 °C kept, counted on stderr)."""
+    folder, _ = files
+    log = tmp_path / "log.csv"
+    log.write_bytes(("\ufeff" + _LOG_HEADER + "0,0,26,50\n0,1,-25,50\n0,2,24,50\n").encode())
+    code, out, err = _run(capsys, ["identify", "--pool", str(folder / "pool.json"), str(log)])
+    assert code == 0 and "1 episodes" in out
+    assert err == (
+        "bayes-home identify: note: temperature: 1 reading(s) outside 10..30 °C, the range the "
+        "comfort model is meant for (first: line 3, -25); kept\n"
+    )
+
+
+def test_identify_json_writes_null_for_a_score_that_is_not_finite(files, capsys, monkeypatch):
+    """Case 8: a non-finite score or belief is JSON null, never the invalid ``Infinity``."""
+    import bayes_home.cli.identify as command
+    from inference import EpisodeIdentification
+
+    def infinite(pool, episodes, **options):
+        n = np.asarray(episodes.mask).shape[0]
+        belief = np.full((n, 2), 0.5)
+        belief[0] = np.nan
+        return EpisodeIdentification(belief, np.zeros(n, int), np.ones(n, bool), np.full(n, np.inf))
+
+    monkeypatch.setattr(command, "identify_episodes", infinite)
+    folder, _ = files
+    argv = ["identify", "--pool", str(folder / "pool.json"), str(folder / "log.csv"), "--json"]
+    code, out, _ = _run(capsys, argv)
+    assert code == 0
+    document = json.loads(out, parse_constant=lambda name: pytest.fail(f"{name} in JSON"))
+    assert document["episodes"][0]["score"] is None
+    assert document["episodes"][0]["belief"] == {"a": None, "b": None}
+    assert document["episodes"][1]["belief"] == {"a": 0.5, "b": 0.5}
+
+
+@pytest.mark.parametrize("where", ["folder", "under_a_file"])
+def test_fit_pool_refuses_an_unwritable_output_before_reading(capsys, tmp_path, where):
+    """Case 4: -o DIRECTORY or a path under a regular file exits 2 before the log is read
+    (the log here is absent, so reading it first would report that instead)."""
+    output = tmp_path if where == "folder" else tmp_path / "file" / "pool.json"
+    (tmp_path / "file").write_text("")
+    code, out, err = _run(capsys, ["fit-pool", str(tmp_path / "absent.csv"), "-o", str(output)])
+    assert code == 2 and out == ""
+    assert err.startswith("bayes-home fit-pool: error: -o/--output ")
+    assert "absent.csv" not in err and len(err.splitlines()) == 1
