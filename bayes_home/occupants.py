@@ -13,6 +13,8 @@ import dataclasses
 import functools
 import io
 import json
+import zipfile
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
@@ -35,6 +37,7 @@ __all__ = [
     "make_rollout",
     "make_train_chunk",
     "save_occupants",
+    "config_differences",
     "schedule",
     "train_occupants",
 ]
@@ -223,22 +226,75 @@ def save_occupants(path: str | Path, trained: TrainedOccupants) -> None:
     atomic_write(path, buffer.getvalue())
 
 
+def _read_saved(path: Path) -> tuple[dict, OccupantTables, EpisodeMetrics]:
+    """The metadata and arrays of a ``save_occupants`` file; ValueError naming the file if not."""
+    what = "not a trained-occupants file written by bayes-home simulate"
+    if path.is_dir():
+        raise ValueError(f"{path}: is a folder, {what}")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            tables = OccupantTables(
+                **{name: jnp.asarray(data[f"tables_{name}"]) for name in OccupantTables._fields}
+            )
+            metrics = EpisodeMetrics(
+                **{name: jnp.asarray(data[f"metrics_{name}"]) for name in EpisodeMetrics._fields}
+            )
+    except KeyError as error:
+        raise ValueError(f"{path}: has no {error.args[0]!r} entry, {what}") from None
+    except (OSError, ValueError, TypeError, EOFError, zipfile.BadZipFile, zlib.error) as error:
+        raise ValueError(f"{path}: cannot be read ({type(error).__name__}), {what}") from None
+    if not (isinstance(meta, dict) and isinstance(meta.get("seed"), int) and "config" in meta):
+        raise ValueError(f"{path}: its metadata has no config and seed, {what}")
+    return meta, tables, metrics
+
+
 def load_occupants(path: str | Path, expected: SimulationConfig | None = None) -> TrainedOccupants:
-    """Load occupants saved by ``save_occupants``; with ``expected``, refuse a different config."""
-    with np.load(path) as data:
-        meta = json.loads(str(data["meta"]))
+    """Load occupants saved by ``save_occupants``; with ``expected``, refuse a different config.
+
+    A file that is not such a file (truncated, another ``.npz``, a folder, garbage) raises a
+    ValueError naming it; nothing in it is unpickled.
+    """
+    path = Path(path)
+    meta, tables, metrics = _read_saved(path)
+    try:
         config = SimulationConfig.from_dict(meta["config"])
-        tables = OccupantTables(
-            **{name: jnp.asarray(data[f"tables_{name}"]) for name in OccupantTables._fields}
-        )
-        metrics = EpisodeMetrics(
-            **{name: jnp.asarray(data[f"metrics_{name}"]) for name in EpisodeMetrics._fields}
-        )
+    except ValueError as error:
+        raise ValueError(f"{path}: its stored configuration is not valid: {error}") from None
     if expected is not None and expected != config:
         raise ValueError(
-            f"{path}: these occupants were trained with another configuration; "
+            f"{path}: these occupants were trained with another configuration "
+            f"({config_differences(config, expected)}); "
             "train them again or pass the file that matches"
         )
     return TrainedOccupants(
-        config=config, seed=int(meta["seed"]), tables=tables, training_metrics=metrics
+        config=config, seed=meta["seed"], tables=tables, training_metrics=metrics
     )
+
+
+def _flatten(values, prefix: str = "") -> dict[str, object]:
+    if isinstance(values, dict):
+        items = values.items()
+    elif isinstance(values, list | tuple) and values and isinstance(values[0], dict):
+        items = ((item.get("name", str(i)), item) for i, item in enumerate(values))
+    else:
+        return {prefix: values}
+    flat: dict[str, object] = {}
+    for key, value in items:
+        flat |= _flatten(value, f"{prefix}.{key}" if prefix else str(key))
+    return flat
+
+
+def config_differences(stored: SimulationConfig, wanted: SimulationConfig, limit: int = 4) -> str:
+    """The settings two configs differ in, as ``name stored → wanted`` (the first ``limit``)."""
+    old, new = _flatten(stored.to_dict()), _flatten(wanted.to_dict())
+    keys = [key for key in {**old, **new} if old.get(key, "–") != new.get(key, "–")]
+    if [spec.name for spec in stored.occupants] != [spec.name for spec in wanted.occupants]:
+        names = [[spec.name for spec in c.occupants] for c in (stored, wanted)]
+        keys = [key for key in keys if not key.startswith("occupants.")]
+        shown = [f"occupants {' '.join(names[0])} → {' '.join(names[1])}"]
+    else:
+        shown = []
+    shown += [f"{key} {old.get(key, '–')} → {new.get(key, '–')}" for key in keys]
+    more = f", and {len(shown) - limit} more" if len(shown) > limit else ""
+    return ", ".join(shown[:limit]) + more

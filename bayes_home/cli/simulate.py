@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import sys
@@ -41,7 +42,14 @@ examples:
   bayes-home simulate --occupants a b c d e --episodes 200 --json > summary.json
   bayes-home simulate --occupants a --log steps.csv --occupants-file trained.npz
   bayes-home simulate --config my_home.toml --band 0.5
+
+Episodes run in chunks of a few thousand homes: memory stays bounded however many are asked
+for, and Ctrl-C stops the run within a chunk. The step log and its run record FILE.run.json are
+replaced together or not at all; the record holds the log's SHA-256. An --occupants-file made
+with other settings is refused, never overwritten.
 """
+# JAX seeds are 32-bit (larger ones are cut to their low bits); simulation uses seed + 1.
+SEED_MAX = 2**32 - 2
 
 
 def add_parser(subparsers) -> None:
@@ -85,6 +93,9 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument("--log", type=Path, metavar="FILE.csv", help="write the step log as CSV")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON only")
+    parser.add_argument(
+        "--no-progress", action="store_true", help="hide the training and simulation progress bars"
+    )
     parser.set_defaults(run=run)
 
 
@@ -110,16 +121,51 @@ def resolve_config(args: argparse.Namespace) -> SimulationConfig:
     return dataclasses.replace(config, occupants=tuple(occupants), training=training)
 
 
+def _check_arguments(args: argparse.Namespace) -> None:
+    """Refuse bad numbers and unwritable outputs before any work (ValueError naming them)."""
+    from inference.files import check_output_file
+
+    if args.episodes < 1:
+        raise ValueError(f"--episodes = {args.episodes} is not allowed: a whole number ≥ 1")
+    if not 0 <= args.seed <= SEED_MAX:
+        raise ValueError(
+            f"--seed = {args.seed} is not allowed: a whole number 0 … {SEED_MAX} "
+            "(JAX seeds are 32-bit; the simulation uses seed + 1)"
+        )
+    if args.log is not None:
+        check_output_file(args.log, "--log")
+        check_output_file(args.log.with_suffix(".run.json"), "--log's run record")
+    if args.occupants_file is not None:
+        check_output_file(args.occupants_file, "--occupants-file")
+
+
 def _trained(config: SimulationConfig, seed: int, path: Path | None, quiet: bool):
+    """Occupants from ``path`` when it holds this config and seed; trained (and saved to a
+    ``path`` that does not exist yet) otherwise. A file made with other settings is refused,
+    never overwritten."""
     from tqdm import tqdm
 
-    from bayes_home.occupants import load_occupants, save_occupants, train_occupants
+    from bayes_home.occupants import (
+        config_differences,
+        load_occupants,
+        save_occupants,
+        train_occupants,
+    )
 
     if path is not None and path.exists():
         trained = load_occupants(path)
         if trained.config == config and trained.seed == seed:
             return trained
-        print(f"{path}: other config or seed, training anew", file=sys.stderr)
+        differences = (
+            [] if trained.config == config else [config_differences(trained.config, config)]
+        )
+        if trained.seed != seed:
+            differences.append(f"seed {trained.seed} → {seed}")
+        raise ValueError(
+            f"--occupants-file {path}: holds occupants trained with other settings "
+            f"({', '.join(differences)}); it is not overwritten: give another file to train "
+            "and save these, or delete it"
+        )
     names = " ".join(spec.name for spec in config.occupants)
     with tqdm(
         total=config.training.episodes,
@@ -155,26 +201,60 @@ def _format_table(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def _log_chunk(unit, first: int, records, names: tuple[str, ...]) -> None:
+    """Append one chunk's rows to the log being written (the CSV header with the first)."""
+    from bayes_home.simulation import chunk_log_columns
+    from bayes_home.steplog import write_step_log
+    from inference.files import create_temporary
+
+    part = create_temporary(unit.log_path)
+    try:
+        write_step_log(part, chunk_log_columns(first, records, names))
+        data = part.read_bytes()
+    finally:
+        part.unlink(missing_ok=True)
+    unit.write(data if first == 0 else data[data.index(b"\n") + 1 :])
+
+
+def _simulate(trained, args: argparse.Namespace, unit) -> dict:
+    """Run the episodes chunk by chunk (progress bar, log rows streamed); return the summary."""
+    from tqdm import tqdm
+
+    from bayes_home.simulation import SummaryAccumulator, simulate_chunks
+
+    summary = SummaryAccumulator(trained.names, args.episodes)
+    total = len(trained.names) * args.episodes
+    with tqdm(
+        total=total, desc="simulating", unit="episode", disable=args.no_progress, file=sys.stderr
+    ) as bar:
+        for first, records in simulate_chunks(trained, args.episodes, args.seed + 1):
+            summary.add(first, records)
+            if unit is not None:
+                _log_chunk(unit, first, records, trained.names)
+            bar.update(len(records.active))
+    return summary.summary()
+
+
 def run(args: argparse.Namespace) -> int:
-    if args.episodes < 1:
-        raise ValueError(f"--episodes = {args.episodes} is not allowed: a whole number ≥ 1")
+    _check_arguments(args)
     config = resolve_config(args)
 
-    from bayes_home.provenance import run_metadata, write_run_metadata
-    from bayes_home.simulation import log_columns, rollout_summary, simulate
-    from bayes_home.steplog import write_step_log
+    from bayes_home.provenance import LogWithRecord, run_metadata
 
-    trained = _trained(config, args.seed, args.occupants_file, quiet=False)
-    records = simulate(trained, args.episodes, args.seed + 1)
-    summary = rollout_summary(records, trained.names)
-    if args.log is not None:
-        write_step_log(args.log, log_columns(records, trained.names))
-        metadata = run_metadata(config.to_dict(), [args.seed], ["bayes-home", *sys.argv[1:]])
-        write_run_metadata(args.log.with_suffix(".run.json"), metadata | {"summary": summary})
+    trained = _trained(config, args.seed, args.occupants_file, quiet=args.no_progress)
+    record_path = None if args.log is None else args.log.with_suffix(".run.json")
+    with contextlib.ExitStack() as stack:
+        unit = (
+            None if args.log is None else stack.enter_context(LogWithRecord(args.log, record_path))
+        )
+        summary = _simulate(trained, args, unit)
+        if unit is not None:
+            metadata = run_metadata(config.to_dict(), [args.seed], ["bayes-home", *sys.argv[1:]])
+            unit.commit(metadata | {"summary": summary})
     if args.json:
         print(json.dumps(summary))
     else:
         print(_format_table(summary))
         if args.log is not None:
-            print(f"step log: {args.log} (run record: {args.log.with_suffix('.run.json')})")
+            print(f"step log: {args.log} (run record: {record_path})")
     return 0

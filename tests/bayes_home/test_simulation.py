@@ -1,4 +1,5 @@
-"""``simulate``, ``rollout_summary``, ``log_columns``: shapes, vmap against a loop, hand records."""
+"""``simulate``, ``rollout_summary``, ``log_columns``: shapes, vmap against a loop, hand records;
+``simulate_chunks``: the same keys, records, log and summary in bounded chunks (issue 12 case 6)."""
 
 import jax
 import numpy as np
@@ -6,7 +7,15 @@ import pytest
 
 from bayes_home.home import StepRecord
 from bayes_home.occupants import make_rollout
-from bayes_home.simulation import log_columns, rollout_summary, simulate
+from bayes_home.simulation import (
+    SummaryAccumulator,
+    chunk_log_columns,
+    home_keys,
+    log_columns,
+    rollout_summary,
+    simulate,
+    simulate_chunks,
+)
 from bayes_home.steplog import STEP_LOG_COLUMNS
 
 EPISODES = 3
@@ -94,3 +103,43 @@ def test_log_columns_of_a_simulation_keep_every_active_step(small_records, small
     np.testing.assert_array_equal(
         np.bincount(columns["episode"]), small_records.active.sum(-1).reshape(-1)
     )
+
+
+def test_home_keys_are_a_slice_of_the_one_shot_split():
+    total = 11
+    every = jax.random.key_data(jax.random.split(jax.random.key(5), total))
+    for start, stop in [(0, total), (3, 8), (10, 11)]:
+        got = jax.random.key_data(home_keys(5, total, start, stop))
+        np.testing.assert_array_equal(got, every[start:stop])
+
+
+@pytest.mark.parametrize("chunk", [2, 4, 100])
+def test_chunks_give_the_records_log_and_summary_of_one_shot(small_records, small_trained, chunk):
+    # 2 occupants × 3 episodes = 6 homes: chunks of 2 and of 4 (the last one padded and cut,
+    # one straddling both occupants) against simulate's single call.
+    names = small_trained.names
+    pieces = list(simulate_chunks(small_trained, EPISODES, seed=5, chunk=chunk))
+    assert [first for first, _ in pieces] == list(range(0, 6, min(chunk, 6)))
+    whole = jax.tree.map(lambda *parts: np.concatenate(parts), *[r for _, r in pieces])
+    for name, values in whole._asdict().items():
+        np.testing.assert_array_equal(
+            values, getattr(small_records, name).reshape(6, -1), err_msg=name
+        )
+    want = log_columns(small_records, names)
+    logs = [chunk_log_columns(first, records, names) for first, records in pieces]
+    for name in want:
+        np.testing.assert_array_equal(np.concatenate([log[name] for log in logs]), want[name])
+    accumulator = SummaryAccumulator(names, EPISODES)
+    for first, records in pieces:
+        accumulator.add(first, records)
+    got, expected = accumulator.summary(), rollout_summary(small_records, names)
+    if chunk >= 6:  # the whole run in one chunk: the summary of today, bit for bit
+        assert got == expected
+    for name in names:  # merged moments agree to float32 round-off of the one-shot numbers
+        for key, value in expected["occupants"][name].items():
+            if isinstance(value, dict):
+                for part in ("mean", "std"):
+                    for a, b in zip(got["occupants"][name][key][part], value[part], strict=True):
+                        assert (a is None and b is None) or a == pytest.approx(b, rel=1e-5)
+            else:
+                assert got["occupants"][name][key] == pytest.approx(value, rel=1e-5)
