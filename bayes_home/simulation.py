@@ -62,7 +62,7 @@ def home_keys(seed: int, total: int, start: int, stop: int) -> jax.Array:
 
 
 def simulate_chunks(
-    trained: TrainedOccupants, episodes: int, seed: int, chunk: int = CHUNK_HOMES
+    trained: TrainedOccupants, episodes: int, seed: int, chunk: int | None = None
 ) -> Iterator[tuple[int, StepRecord]]:
     """``simulate`` in bounded pieces: yields ``(first, records)`` with records of shape
     (homes, max_steps) for homes ``first, first + 1, …`` in the order occupant, then episode
@@ -70,8 +70,9 @@ def simulate_chunks(
 
     Every home gets the key and the result it gets from ``simulate``; a run of at most ``chunk``
     homes is one call of the same shape as ``simulate``'s. Longer runs use chunks of exactly
-    ``chunk`` homes (the last padded and cut), so they compile once.
+    ``chunk`` homes (the last padded and cut), so they compile once. Default: ``CHUNK_HOMES``.
     """
+    chunk = CHUNK_HOMES if chunk is None else chunk
     if not (isinstance(episodes, int) and episodes >= 1):
         raise ValueError(f"episodes = {episodes!r} is not allowed: a whole number ≥ 1")
     n = len(trained.names)

@@ -1,6 +1,7 @@
 """The ``bayes-home`` command line: one module per subcommand, each with ``add_parser``."""
 
 import argparse
+import os
 import sys
 
 from bayes_home import __version__
@@ -13,8 +14,28 @@ def _subcommand_modules():
     return [simulate, identify, diagnose, reproduce, report, bench]
 
 
+class _OneLineErrors(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (exit 2), pointing at --help."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _quiet_broken_pipe() -> int:
+    """The reader of stdout went away (``… | head``): stop quietly as Unix tools do (the shell's
+    128 + SIGPIPE status), with stdout pointed at /dev/null so the exit flush cannot fail."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return 141
+
+
+def _os_error_message(error: OSError) -> str:
+    if error.filename is not None and error.strerror:
+        return f"{error.filename}: {error.strerror}"
+    return str(error)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _OneLineErrors(
         prog="bayes-home",
         description=(
             "Personalised thermal comfort in smart homes that cannot see who is home. "
@@ -35,9 +56,16 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.run(args) or 0)
-    except (ValueError, FileNotFoundError) as error:
+        code = int(args.run(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, not at exit
+        return code
+    except BrokenPipeError:
+        return _quiet_broken_pipe()
+    except ValueError as error:
         print(f"bayes-home {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:  # a file that cannot be read or written: name it, no traceback
+        print(f"bayes-home {args.command}: error: {_os_error_message(error)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"bayes-home {args.command}: interrupted", file=sys.stderr)

@@ -159,3 +159,173 @@ def test_bad_arguments_raise_value_error_naming_the_value(argv, message):
     args = parse(argv)
     with pytest.raises(ValueError, match=message):
         args.run(args)
+
+
+# -- issue 12: bad input and faults (cases 4, 5, 6, 7, 10) ---------------------------------------
+
+
+@pytest.fixture
+def no_training(monkeypatch):
+    """Fail the test if the command trains: checks must come before the work."""
+    import bayes_home.occupants
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("trained although the arguments are refused")
+
+    monkeypatch.setattr(bayes_home.occupants, "train_occupants", refuse)
+
+
+@pytest.fixture
+def copied(first_run, tmp_path):
+    """The first run's occupants file and log pair, copied to a fresh folder."""
+    _, paths, printed = first_run
+    copies = {}
+    for name, path in [*paths.items(), ("record", paths["log"].with_suffix(".run.json"))]:
+        copies[name] = tmp_path / path.name
+        copies[name].write_bytes(path.read_bytes())
+    return copies, printed
+
+
+def test_unwritable_log_paths_are_refused_before_training(tmp_path, no_training):
+    regular = tmp_path / "file"
+    regular.write_text("x")
+    for log, message in [(regular / "x.csv", "is not a folder"), (tmp_path, "is a folder")]:
+        args = parse([*SMALL, "--log", str(log)])
+        with pytest.raises(ValueError, match=f"--log {log}: .*{message}"):
+            args.run(args)
+
+
+@pytest.mark.parametrize("seed", ["99999999999999999999", "-1", str(2**32 - 1)])
+def test_seeds_jax_cannot_take_are_refused(seed, no_training):
+    args = parse([*SMALL, "--seed", seed])
+    with pytest.raises(ValueError, match=rf"--seed = {seed} is not allowed: .*0 … 4294967294"):
+        args.run(args)
+
+
+def test_occupants_file_that_is_a_folder_is_refused(tmp_path, no_training):
+    args = parse([*SMALL, "--occupants-file", str(tmp_path)])
+    with pytest.raises(ValueError, match="--occupants-file .*is a folder"):
+        args.run(args)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (["--training-episodes", "60"], "training.episodes 50 → 60"),
+        (["--seed", "1"], "seed 0 → 1"),
+        (["--band", "0.5"], "occupants.a.band 0.25 → 0.5"),
+    ],
+)
+def test_occupants_file_of_other_settings_is_refused_not_overwritten(copied, change, message):
+    copies, _ = copied
+    before = copies["occupants"].read_bytes()
+    args = parse([*SMALL, *change, "--occupants-file", str(copies["occupants"])])
+    with pytest.raises(ValueError, match=f"other settings .*{message}.*not overwritten"):
+        args.run(args)
+    assert copies["occupants"].read_bytes() == before
+
+
+def test_interrupt_before_the_record_leaves_the_old_log_and_record(copied, monkeypatch):
+    import bayes_home.provenance
+
+    copies, _ = copied
+    before = {name: copies[name].read_bytes() for name in ("log", "record")}
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(bayes_home.provenance, "run_metadata", interrupted)
+    argv = [*SMALL, "--seed", "0", "--episodes", "4", "--no-progress"]
+    args = parse([*argv, "--occupants-file", str(copies["occupants"]), "--log", str(copies["log"])])
+    with pytest.raises(KeyboardInterrupt):
+        args.run(args)
+    assert {name: copies[name].read_bytes() for name in before} == before
+    assert sorted(p.name for p in copies["log"].parent.iterdir()) == sorted(
+        p.name for p in copies.values()
+    )  # no temporaries left
+
+
+def test_many_chunks_write_the_log_and_summary_of_one(copied, tmp_path, monkeypatch):
+    import bayes_home.simulation
+
+    copies, printed = copied
+    monkeypatch.setattr(bayes_home.simulation, "CHUNK_HOMES", 4)  # 6 homes: 2 chunks, 1 padded
+    log = tmp_path / "chunked" / "steps.csv"
+    argv = [*SMALL, "--json", "--no-progress", "--occupants-file", str(copies["occupants"])]
+    summary = json.loads(run([*argv, "--log", str(log)]))
+    assert log.read_bytes() == copies["log"].read_bytes()
+    one = json.loads(printed)["occupants"]
+    for name, row in summary["occupants"].items():
+        # float64 merge of chunks against numpy's float32 one-shot mean: round-off only
+        assert row["mean_reward"] == pytest.approx(one[name]["mean_reward"], rel=1e-6)
+        assert row["preferred_temperature"]["mean"] == pytest.approx(
+            one[name]["preferred_temperature"]["mean"], rel=1e-6
+        )
+
+
+def test_ctrl_c_between_chunks_stops_and_writes_nothing(copied, tmp_path, monkeypatch):
+    import bayes_home.simulation
+
+    copies, _ = copied
+    monkeypatch.setattr(bayes_home.simulation, "CHUNK_HOMES", 2)
+    calls = []
+
+    def add_then_interrupt(self, first, records):
+        calls.append(first)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(bayes_home.simulation.SummaryAccumulator, "add", add_then_interrupt)
+    folder = tmp_path / "out"
+    folder.mkdir()
+    argv = [*SMALL, "--no-progress", "--occupants-file", str(copies["occupants"])]
+    args = parse([*argv, "--log", str(folder / "steps.csv")])
+    with pytest.raises(KeyboardInterrupt):
+        args.run(args)
+    assert calls == [0, 2] and list(folder.iterdir()) == []
+
+
+def test_progress_bar_on_stderr_unless_no_progress(copied, capsys):
+    copies, _ = copied
+    argv = [*SMALL, "--json", "--occupants-file", str(copies["occupants"])]
+    run(argv)
+    assert "simulating" in capsys.readouterr().err
+    run([*argv, "--no-progress"])
+    assert capsys.readouterr().err == ""
+
+
+def test_broken_pipe_exits_quietly(tmp_path, monkeypatch, capsys):
+    from bayes_home import cli
+
+    class ClosedPipe:
+        def __init__(self, fd):
+            self.fd = fd
+
+        def write(self, text):
+            raise BrokenPipeError
+
+        def flush(self):
+            raise BrokenPipeError
+
+        def fileno(self):
+            return self.fd
+
+    def prints(args):
+        print("a row")
+        return 0
+
+    with open(tmp_path / "stdout", "w") as target:
+        monkeypatch.setattr(simulate_command, "run", prints)
+        monkeypatch.setattr("sys.stdout", ClosedPipe(target.fileno()))
+        assert cli.main(["simulate"]) == 141
+    assert capsys.readouterr().err == ""
+
+
+def test_argument_errors_are_one_line(capsys):
+    from bayes_home import cli
+
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["simulate", "--seed", "x"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "argument --seed: invalid int value: 'x'" in err
