@@ -50,12 +50,13 @@ from bayes_home.occupants import (
 from bayes_home.provenance import run_metadata, write_run_metadata
 from experiments.seeds import stream_keys, stream_seed
 from experiments.unit_files import code_version, load_unit, read_unit, save_unit
-from inference.files import atomic_write
+from inference.files import atomic_write, check_output_folder
 
 __all__ = [
     "OCCUPANT_CACHE",
     "UNIT_FOLDER",
     "Experiment",
+    "check_outputs",
     "ExperimentSettings",
     "Unit",
     "code_version",
@@ -318,6 +319,19 @@ def run_units(
 # -- the whole experiment --------------------------------------------------------------------
 
 
+def check_outputs(out: str | Path, folder: str, unit_names: Sequence[str] = ()) -> None:
+    """ValueError (naming ``--out``) unless ``out/folder/`` (with ``units/``) and
+    ``out/occupants/`` are folders this process can create or write into, and none of the files
+    it writes there (``summary.json``, ``run.json``, each unit's file) is a folder. Cheap: call
+    it before any work."""
+    out = Path(out)
+    check_output_folder(out, "--out")
+    check_output_folder(out / OCCUPANT_CACHE, "--out")
+    check_output_folder(out / folder, "--out", files=("summary.json", "run.json"))
+    unit_files = [f"{name}.npz" for name in unit_names]
+    check_output_folder(out / folder / UNIT_FOLDER, "--out", files=unit_files)
+
+
 def run_experiment(
     experiment: Experiment,
     settings: ExperimentSettings,
@@ -333,6 +347,7 @@ def run_experiment(
     """Run ``experiment``'s units (see ``run_units``) into ``out/<experiment.folder>/``, write
     its outputs and return its summary (built from every finished unit)."""
     out = Path(out)
+    check_outputs(out, experiment.folder, [unit.name for unit in experiment.units])
     folder = out / experiment.folder
     results = run_units(
         experiment.units,

@@ -172,10 +172,24 @@ def _overrides(args: argparse.Namespace, config):
     return dataclasses.replace(config, **changes)
 
 
+def _check_out(out: Path, folders: tuple[str, ...], report: bool = False) -> None:
+    """Refuse (ValueError, naming --out) an output folder the experiments cannot write, before
+    any work: ``OUT/<folder>/`` and its ``units/`` for each experiment, ``OUT/occupants/``, and
+    with ``report`` the file ``OUT/report.md``."""
+    from experiments.runner import check_outputs
+    from inference.files import check_output_file
+
+    for folder in folders:
+        check_outputs(out, folder)
+    if report:
+        check_output_file(out / "report.md", "--out")
+
+
 def run_exp_a_command(args: argparse.Namespace) -> int:
     """Resolve the configuration from the TOML file and the options, then run Experiment A."""
     from experiments.exp_a import DEFAULT_CONFIG, load_exp_a_config, run_exp_a
 
+    _check_out(args.out, ("exp_a",))
     config = load_exp_a_config(getattr(args, "config", None) or DEFAULT_CONFIG)
     config = config.restrict(occupant_counts=args.occupant_counts, seeds=args.seeds)
     config = _overrides(args, config)
@@ -192,11 +206,13 @@ def run_exp_a_command(args: argparse.Namespace) -> int:
 def run_neural_command(args: argparse.Namespace) -> int:
     """Resolve the configuration, then run Experiment B (LSTM) or C (Transformer)."""
     from experiments.exp_bc import (
+        FOLDERS,
         default_config,
         load_neural_experiment_config,
         run_neural_experiment,
     )
 
+    _check_out(args.out, (FOLDERS[args.network],))
     config_path = getattr(args, "config", None)
     if config_path is None:
         config = default_config(args.network)
@@ -221,6 +237,7 @@ def run_neural_command(args: argparse.Namespace) -> int:
 
 def run_all_command(args: argparse.Namespace) -> int:
     """Experiments A, B and C into the same folder, then the report."""
+    _check_out(args.out, ("exp_a", "exp_b", "exp_c"), report=True)  # all before the first
     run_exp_a_command(args)
     for network in ("lstm", "transformer"):
         run_neural_command(argparse.Namespace(**{**vars(args), "network": network}))

@@ -225,3 +225,18 @@ def test_a_recomputed_summary_is_identical_and_holds_no_revision(tmp_path, code)
     run_experiment(experiment, SETTINGS, tmp_path, resume=True, **options)
     assert (tmp_path / "exp_x" / "summary.json").read_bytes() == first
     assert b"aaaa" not in first and b"bbbb" not in first
+
+
+def test_unwritable_outputs_are_refused_before_any_unit_runs(tmp_path):
+    calls = []
+    experiment = Experiment("exp_x", [cheap_unit("a", calls)], dict, dict, list, str)
+    (tmp_path / "exp_x" / "units" / "a.npz").mkdir(parents=True)
+    with pytest.raises(
+        ValueError, match=r"^--out .*units: .*a\.npz is a folder; it must be a file"
+    ):
+        run_experiment(experiment, SETTINGS, tmp_path, progress=False)
+    (tmp_path / "exp_x" / "units" / "a.npz").rmdir()
+    (tmp_path / "exp_x" / "summary.json").mkdir()
+    with pytest.raises(ValueError, match=r"summary\.json is a folder"):
+        run_experiment(experiment, SETTINGS, tmp_path, progress=False)
+    assert calls == [] and not (tmp_path / "occupants").exists()  # nothing trained either

@@ -51,7 +51,11 @@ def test_an_experiment_must_be_named(capsys):
     assert "EXPERIMENT" in capsys.readouterr().err
 
 
-def test_run_then_resume(tiny_toml, tmp_path, capsys):
+def test_run_then_resume(tiny_toml, tmp_path, capsys, monkeypatch):
+    from experiments import runner
+
+    version = runner.code_version()  # pinned: a commit elsewhere meanwhile is no code change
+    monkeypatch.setattr(runner, "code_version", lambda: version)
     argv = ["reproduce", "exp-a", "--config", str(tiny_toml), "--out", str(tmp_path)]
     args = _parse([*argv, *TINY_OPTIONS, "--no-progress"])
     assert args.run(args) == 0
@@ -86,3 +90,44 @@ def test_bad_options_are_named(tiny_toml, tmp_path, options, message):
     with pytest.raises(ValueError, match=message):
         args.run(args)
     assert not (tmp_path / "exp_a").exists()  # nothing written before the settings are valid
+
+
+@pytest.fixture
+def no_experiment(monkeypatch):
+    """Any experiment that starts fails the test: the output checks come first."""
+
+    def started(*args, **kwargs):
+        raise AssertionError("an experiment started")
+
+    from experiments import exp_a, exp_bc
+
+    monkeypatch.setattr(exp_a, "run_exp_a", started)
+    monkeypatch.setattr(exp_bc, "run_neural_experiment", started)
+
+
+@pytest.mark.parametrize(
+    ("command", "blocker", "out", "named"),
+    [
+        ("exp-a", "out", "out", "out: it exists and is not a folder"),
+        ("exp-a", "out/exp_a", "out", "out/exp_a: it exists and is not a folder"),
+        ("exp-b", "out/occupants", "out", "out/occupants: it exists and is not a folder"),
+        ("all", "out/exp_c", "out", "out/exp_c: it exists and is not a folder"),  # before exp-a
+        ("all", "out/report.md/", "out", "report.md: is a folder"),
+    ],
+)
+def test_an_unwritable_out_is_refused_before_any_work(
+    tmp_path, capsys, no_experiment, command, blocker, out, named
+):
+    from bayes_home.cli import main
+
+    blocked = tmp_path / blocker
+    blocked.parent.mkdir(parents=True, exist_ok=True)
+    if blocker.endswith("/"):
+        blocked.mkdir()
+    else:
+        blocked.write_text("a file")
+    code = main(["reproduce", command, "--out", str(tmp_path / out), "--no-progress"])
+    assert code == 2
+    error = capsys.readouterr().err
+    assert error.startswith("bayes-home reproduce: error: --out ") and named in error
+    assert error.count("\n") == 1
