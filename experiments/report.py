@@ -42,6 +42,7 @@ from inference.files import atomic_write
 __all__ = [
     "EXPERIMENTS",
     "REPORT_NAME",
+    "RESULT_KEYS",
     "SUMMARY_NAME",
     "TH_STEPS_FIGURE",
     "load_summaries",
@@ -51,6 +52,11 @@ __all__ = [
 
 EXPERIMENTS = ("exp_a", "exp_b", "exp_c")  # sub-folders written by ``bayes-home reproduce``
 SUMMARY_NAME = "summary.json"
+RESULT_KEYS = {  # the result tables of each summary; a summary without any is refused
+    "exp_a": ("poshs", "oracle"),
+    "exp_b": ("poshs", "lstm", "rewards", "th_steps"),
+    "exp_c": ("poshs", "transformer", "rewards", "th_steps"),
+}
 REPORT_NAME = "report.md"
 TH_STEPS_FIGURE = "fig4_th_steps_all.png"
 FIGURES = (  # (experiment folder, file, caption) of the figures the runners write
@@ -67,11 +73,26 @@ FIGURES = (  # (experiment folder, file, caption) of the figures the runners wri
 # -- reading ---------------------------------------------------------------------------------
 
 
+def _check_results(path: Path, experiment: str, summary: Mapping[str, Any]) -> None:
+    """ValueError naming the file unless ``summary`` holds at least one result table (an object
+    with entries) among its experiment's ``RESULT_KEYS``, and every one present is an object."""
+    keys = RESULT_KEYS[experiment]
+    for key in keys:
+        if key in summary and not isinstance(summary[key], dict):
+            found = type(summary[key]).__name__
+            raise ValueError(f"{path}: {key!r} must be a JSON object, found {found}")
+    if not any(summary.get(key) for key in keys):
+        raise ValueError(
+            f"{path}: holds no results (none of {', '.join(keys)} has entries); rerun "
+            f"'bayes-home reproduce {experiment.replace('_', '-')}' into this folder"
+        )
+
+
 def load_summaries(folder: str | Path) -> dict[str, dict[str, Any]]:
     """The summaries found in ``folder``, by experiment (``"exp_a"`` …), in experiment order.
 
     Raises ValueError naming the folder when none exists, or naming the file that is not a
-    JSON object.
+    JSON object or holds no results (an empty summary would give a report of dashes).
     """
     folder = Path(folder)
     summaries = {}
@@ -85,6 +106,7 @@ def load_summaries(folder: str | Path) -> dict[str, dict[str, Any]]:
             raise ValueError(f"{path}: not a valid JSON summary ({error})") from None
         if not isinstance(summary, dict):
             raise ValueError(f"{path}: expected a JSON object, found {type(summary).__name__}")
+        _check_results(path, experiment, summary)
         summaries[experiment] = summary
     if not summaries:
         looked = ", ".join(f"{e}/{SUMMARY_NAME}" for e in EXPERIMENTS)

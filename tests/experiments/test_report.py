@@ -362,6 +362,30 @@ def test_a_malformed_summary_is_an_error_naming_the_file(tmp_path, content, mess
 # -- a real run ------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize(
+    ("experiment", "content", "message"),
+    [
+        (
+            "exp_a",
+            {},
+            "holds no results .none of poshs, oracle has entries.; rerun 'bayes-home "
+            "reproduce exp-a'",
+        ),
+        ("exp_b", {"poshs": {}, "seeds": [0]}, "holds no results"),
+        ("exp_c", {"rewards": [1]}, "'rewards' must be a JSON object, found list"),
+    ],
+)
+def test_a_summary_without_results_is_an_error_naming_the_file(
+    tmp_path, experiment, content, message
+):
+    """Case 8: an empty summary is refused instead of giving a report of dashes."""
+    write_summaries(tmp_path, **{experiment: content})
+    path = tmp_path / experiment / "summary.json"
+    with pytest.raises(ValueError, match=rf"{path}: {message}"):
+        write_report(tmp_path)
+    assert not (tmp_path / "report.md").exists()
+
+
 def test_the_report_of_a_tiny_experiment_a_run(tiny_run, tmp_path):
     folder, summary, _ = tiny_run
     shutil.copytree(folder, tmp_path / "exp_a", ignore=shutil.ignore_patterns("units"))

@@ -43,6 +43,17 @@ def test_a_malformed_summary_exits_2_naming_the_file(tmp_path, capsys):
     assert f"{tmp_path / 'exp_c' / 'summary.json'}: not a valid JSON" in capsys.readouterr().err
 
 
+def test_an_empty_summary_exits_2_naming_the_file(tmp_path, capsys):
+    """Case 8: ``{}`` gave an all-dash report and exit 0."""
+    (tmp_path / "exp_a").mkdir()
+    (tmp_path / "exp_a" / "summary.json").write_text("{}")
+    assert main(["report", str(tmp_path)]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith(f"bayes-home report: error: {tmp_path / 'exp_a' / 'summary.json'}: ")
+    assert "holds no results" in error and len(error.splitlines()) == 1
+    assert not (tmp_path / "report.md").exists()
+
+
 def test_the_help_says_what_is_read_and_written(capsys):
     with pytest.raises(SystemExit):
         main(["report", "--help"])
