@@ -231,8 +231,13 @@ def _read_saved(path: Path) -> tuple[dict, OccupantTables, EpisodeMetrics]:
     what = "not a trained-occupants file written by bayes-home simulate"
     if path.is_dir():
         raise ValueError(f"{path}: is a folder, {what}")
+    entries = ["meta", *(f"tables_{name}" for name in OccupantTables._fields)]
+    entries += [f"metrics_{name}" for name in EpisodeMetrics._fields]
     try:
         with np.load(path, allow_pickle=False) as data:
+            missing = [name for name in entries if name not in data.files]
+            if missing:
+                raise ValueError(f"{path}: has no {missing[0]!r} entry, {what}")
             meta = json.loads(str(data["meta"]))
             tables = OccupantTables(
                 **{name: jnp.asarray(data[f"tables_{name}"]) for name in OccupantTables._fields}
@@ -240,9 +245,11 @@ def _read_saved(path: Path) -> tuple[dict, OccupantTables, EpisodeMetrics]:
             metrics = EpisodeMetrics(
                 **{name: jnp.asarray(data[f"metrics_{name}"]) for name in EpisodeMetrics._fields}
             )
-    except KeyError as error:
-        raise ValueError(f"{path}: has no {error.args[0]!r} entry, {what}") from None
-    except (OSError, ValueError, TypeError, EOFError, zipfile.BadZipFile, zlib.error) as error:
+    except ValueError as error:
+        if str(error).startswith(f"{path}: has no"):
+            raise
+        raise ValueError(f"{path}: cannot be read ({type(error).__name__}), {what}") from None
+    except (OSError, TypeError, AttributeError, EOFError, zipfile.BadZipFile, zlib.error) as error:
         raise ValueError(f"{path}: cannot be read ({type(error).__name__}), {what}") from None
     if not (isinstance(meta, dict) and isinstance(meta.get("seed"), int) and "config" in meta):
         raise ValueError(f"{path}: its metadata has no config and seed, {what}")

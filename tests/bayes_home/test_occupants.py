@@ -2,6 +2,7 @@
 save/load."""
 
 import dataclasses
+import io
 import math
 
 import jax
@@ -135,3 +136,54 @@ def test_load_with_another_expected_config_fails(tmp_path, small_trained, small_
         load_occupants(path, expected=other)
     with pytest.raises(ValueError, match="another configuration"):
         load_occupants(path, expected=SimulationConfig())
+
+
+# Issue 12 case 7: a file that is not a saved set of occupants is a ValueError naming it, whatever
+# it holds (nothing is unpickled).
+def not_occupants(tmp_path, kind: str, saved: bytes):
+    path = tmp_path / "occupants.npz"
+    if kind == "truncated":
+        path.write_bytes(saved[: len(saved) // 2])
+    elif kind == "foreign":
+        np.savez(path, x=np.arange(3))
+    elif kind == "pickled":
+        np.save(tmp_path / "object.npy", np.array([{"a": 1}], dtype=object))
+        path = tmp_path / "object.npy"
+    elif kind == "garbage":
+        path.write_bytes(b"\x00garbage" * 100)
+    elif kind == "bad meta":
+        with np.load(io.BytesIO(saved)) as data:
+            np.savez(path, **{name: data[name] for name in data.files} | {"meta": "{not json"})
+    elif kind == "folder":
+        path.mkdir()
+    return path
+
+
+@pytest.mark.parametrize(
+    ("kind", "message"),
+    [
+        ("truncated", "cannot be read"),
+        ("foreign", "has no 'meta' entry"),
+        ("pickled", "cannot be read"),
+        ("garbage", "cannot be read"),
+        ("bad meta", "cannot be read"),
+        ("folder", "is a folder"),
+    ],
+)
+def test_load_of_a_file_that_is_not_occupants_names_it(tmp_path, small_trained, kind, message):
+    source = tmp_path / "saved.npz"
+    save_occupants(source, small_trained)
+    path = not_occupants(tmp_path, kind, source.read_bytes())
+    with pytest.raises(ValueError, match=f"{path}: {message}.*not a trained-occupants file"):
+        load_occupants(path)
+
+
+def test_another_config_message_names_the_differing_settings(tmp_path, small_trained):
+    path = tmp_path / "occupants.npz"
+    save_occupants(path, small_trained)
+    other = dataclasses.replace(
+        small_trained.config,
+        training=dataclasses.replace(small_trained.config.training, episodes=60),
+    )
+    with pytest.raises(ValueError, match="another configuration .training.episodes 50 → 60."):
+        load_occupants(path, expected=other)
