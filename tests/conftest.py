@@ -1,10 +1,16 @@
-"""Test-wide settings: CPU only, a persistent JAX compilation cache, fixed seeds, and which
-test files share one process under pytest-xdist."""
+"""Test-wide settings: CPU only, quick XLA compilation, a persistent JAX compilation cache,
+fixed seeds, and which test files share one process under pytest-xdist."""
 
 import os
 from pathlib import Path
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# The suite's programs are small and run briefly: most of its time is XLA compiling them. Without
+# LLVM's backend optimisations a cold run's CPU time for the POSHS tests fell from 100 s to 67 s;
+# results are the same IEEE arithmetic (no fast-math), only the machine code is less tuned.
+os.environ["XLA_FLAGS"] = " ".join(
+    filter(None, (os.environ.get("XLA_FLAGS"), "--xla_backend_optimization_level=0"))
+)
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
