@@ -88,16 +88,6 @@ def test_loo_table_compares_both_representations(diagnosed):
     assert {"elpd", "elpd_diff", "dse", "weight"} <= set(loo.columns)
 
 
-def test_a_single_chain_runs(diagnosed, tmp_path):
-    folder, _, _ = diagnosed
-    options = ["--chains", "1", "--draws", str(DRAWS), "--warmup", "10", "--no-progress"]
-    with contextlib.redirect_stdout(io.StringIO()):
-        code = main(["diagnose", str(folder / "log.csv"), "--out", str(tmp_path), *options])
-    assert code == 0
-    tree = xr.open_datatree(tmp_path / "posterior.nc", engine="h5netcdf")
-    assert tree["posterior"][IDENTITY_VARIABLE].shape == (1, DRAWS, len(LABELS), 2)
-
-
 def _stored_result(folder, loo=None):
     """The fixture run's outputs as a DiagnosticsResult (``loo`` replaced if given) and its
     episodes, for ``write_outputs``."""
@@ -116,6 +106,16 @@ def _stored_result(folder, loo=None):
 def no_plots(monkeypatch):
     for name in ("plot_trace", "plot_posterior", "plot_ppc"):  # rendering is tested above
         monkeypatch.setattr(diagnose, name, lambda *args, **kwargs: plt.figure())
+
+
+def test_a_single_chain_runs(diagnosed, tmp_path, no_plots):
+    folder, _, _ = diagnosed
+    options = ["--chains", "1", "--draws", str(DRAWS), "--warmup", "10", "--no-progress"]
+    with contextlib.redirect_stdout(io.StringIO()):
+        code = main(["diagnose", str(folder / "log.csv"), "--out", str(tmp_path), *options])
+    assert code == 0
+    tree = xr.open_datatree(tmp_path / "posterior.nc", engine="h5netcdf")
+    assert tree["posterior"][IDENTITY_VARIABLE].shape == (1, DRAWS, len(LABELS), 2)
 
 
 def test_a_failed_write_leaves_no_file(diagnosed, tmp_path, no_plots):
