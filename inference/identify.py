@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import math
+from functools import partial
 from typing import NamedTuple
 
 import jax
@@ -40,6 +41,34 @@ class EpisodeIdentification(NamedTuple):
     score: np.ndarray
 
 
+@partial(jax.jit, static_argnames=("rule", "config"))
+def _identify_batch(
+    preferences, activity, temperature, humidity, valid, tau, threshold, *, rule, config
+):
+    """(log_belief, is_new, score) of every episode (arrays (n_episodes, n_steps)), compiled once
+    per rule, config and shape (a closure jitted per call recompiled on every call)."""
+    params = filter_params(preferences, config)
+
+    def one_episode(activity, temperature, humidity, valid):
+        state, _ = filter_episode(params, activity, temperature, humidity, valid, config)
+        if rule == "jsd":
+            episode_preferences = moments_to_preferences(state.moments, config.std_floor)
+            decision = jsd_rule(episode_preferences, state.moments.count, preferences, tau)
+        else:
+            decision = bayes_rule(
+                activity,
+                temperature,
+                humidity,
+                valid,
+                preferences,
+                config=config,
+                threshold=threshold,
+            )
+        return state.log_belief, decision.is_new, decision.score
+
+    return jax.vmap(one_episode)(activity, temperature, humidity, valid)
+
+
 def identify_episodes(
     pool: Pool,
     episodes: EpisodeBatch,
@@ -62,26 +91,9 @@ def identify_episodes(
     if not 0 < threshold < 1:
         raise ValueError(f"threshold={threshold!r}: must lie strictly between 0 and 1")
     config = FilterConfig(likelihood=likelihood)
-    params = filter_params(pool.preferences, config)
-
-    def one_episode(activity, temperature, humidity, valid):
-        state, _ = filter_episode(params, activity, temperature, humidity, valid, config)
-        if rule == "jsd":
-            episode_preferences = moments_to_preferences(state.moments, config.std_floor)
-            decision = jsd_rule(episode_preferences, state.moments.count, pool.preferences, tau)
-        else:
-            decision = bayes_rule(
-                activity,
-                temperature,
-                humidity,
-                valid,
-                pool.preferences,
-                config=config,
-                threshold=threshold,
-            )
-        return state.log_belief, decision.is_new, decision.score
-
-    log_belief, is_new, score = jax.jit(jax.vmap(one_episode))(*episodes)
+    log_belief, is_new, score = _identify_batch(
+        pool.preferences, *episodes, tau, threshold, rule=rule, config=config
+    )
     belief = np.exp(np.asarray(log_belief, dtype=float))
     return EpisodeIdentification(
         belief=belief,

@@ -122,18 +122,17 @@ def _print_table(pool: Pool, episode_ids, labels, result: EpisodeIdentification,
     print(summary)
 
 
-def _read_log(path, command: str):
-    """The step log, its notes (readings outside the model's range) printed to stderr."""
-    log = read_step_log(path)
+def _print_notes(log, command: str) -> None:
+    """The log's notes (readings outside the model's range) on stderr, once the command has
+    succeeded (a failing command prints its error line alone)."""
     for note in log.notes:
         print(f"bayes-home {command}: note: {note}", file=sys.stderr)
-    return log
 
 
 def run_identify(args: argparse.Namespace) -> int:
     """``identify``: print each episode's final belief, identity and new-occupant decision."""
     pool = load_pool(args.pool)
-    log = _read_log(args.log, "identify")
+    log = read_step_log(args.log)
     episodes, episode_ids, labels = step_log_to_episodes(log)
     result = identify_episodes(
         pool,
@@ -143,6 +142,7 @@ def run_identify(args: argparse.Namespace) -> int:
         tau=args.tau,
         threshold=args.threshold,
     )
+    _print_notes(log, "identify")
     if args.json:
         print(json.dumps(_identification_document(pool, episode_ids, result), allow_nan=False))
         return 0
@@ -155,7 +155,7 @@ def run_identify(args: argparse.Namespace) -> int:
 def run_fit_pool(args: argparse.Namespace) -> int:
     """``fit-pool``: estimate the pool from a log labelled by occupant and write it."""
     check_output_file(args.output, "-o/--output")
-    log = _read_log(args.log, "fit-pool")
+    log = read_step_log(args.log)
     if log.occupant is None:
         raise ValueError(
             f"{args.log}: no 'occupant' column; fit-pool needs logs labelled by occupant "
@@ -164,6 +164,7 @@ def run_fit_pool(args: argparse.Namespace) -> int:
     episodes, _, labels = step_log_to_episodes(log)
     pool = fit_pool(episodes, labels, args.representation)
     save_pool(pool, args.output)
+    _print_notes(log, "fit-pool")
     mean = np.asarray(pool.preferences.mean)
     std = np.asarray(pool.preferences.std)
     print(f"wrote {args.output}: {len(pool.names)} occupants, {args.representation}")
