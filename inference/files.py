@@ -8,7 +8,8 @@ What it does with the file's mode and with symlinks follows what ``open(path, "w
   ``open`` would give it;
 - **replacing a file** keeps its permission bits (``chmod`` survives a rewrite); the new file
   belongs to the user who writes it, and other hard links to the old file keep the old content
-  (a rename gives the path a new inode);
+  (a rename gives the path a new inode). Unlike ``open``, a read-only file is replaced too (a
+  rename needs only the folder's write permission) and stays read-only;
 - **a symlink** at the path is followed (a chain of them too): the file it points to is
   replaced, atomically, by a temporary in the target's folder; the link itself stays. A dangling
   link creates its target.
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import os
 import secrets
+import stat
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -32,6 +34,7 @@ __all__ = [
     "check_output_folder",
     "create_temporary",
     "output_target",
+    "replace_with_temporary",
 ]
 
 _NEW_FILE_MODE = 0o666  # what open(path, "w") asks for; the kernel applies the umask
@@ -43,33 +46,37 @@ def output_target(path: str | os.PathLike) -> Path:
     return Path(os.path.realpath(path)) if path.is_symlink() else path
 
 
-def create_temporary(target: str | os.PathLike) -> Path:
-    """A new empty file in ``target``'s folder (created if missing), named
-    ``.<name>.<random>.tmp``, with the mode ``target`` gets from ``atomic_write``: the existing
-    file's permission bits, else ``0o666 & ~umask``. The caller renames it over ``target``
-    (``os.replace``) or removes it."""
-    target = Path(target)
+def _open_temporary(target: Path) -> tuple[int, Path]:
+    """(write handle, path) of a new file ``.<name>.<random>.tmp`` in ``target``'s folder
+    (created if missing), made as ``open`` makes a file: mode ``0o666 & ~umask``."""
     target.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        keep_mode = target.stat().st_mode & 0o7777
-    except FileNotFoundError:
-        keep_mode = None
     while True:
         temporary = target.parent / f".{target.name}.{secrets.token_hex(4)}.tmp"
         try:
-            handle = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, _NEW_FILE_MODE)
+            return os.open(
+                temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, _NEW_FILE_MODE
+            ), temporary
         except FileExistsError:
             continue
-        break
-    try:
-        if keep_mode is not None:
-            os.fchmod(handle, keep_mode)
-    except BaseException:
-        os.close(handle)
-        temporary.unlink(missing_ok=True)
-        raise
+
+
+def create_temporary(target: str | os.PathLike) -> Path:
+    """A new empty file in ``target``'s folder (created if missing), named
+    ``.<name>.<random>.tmp``, mode ``0o666 & ~umask``, for a writer that opens files by name;
+    ``replace_with_temporary`` then puts it in place (or the caller removes it)."""
+    handle, temporary = _open_temporary(Path(target))
     os.close(handle)
     return temporary
+
+
+def replace_with_temporary(temporary: str | os.PathLike, target: str | os.PathLike) -> None:
+    """Rename ``temporary`` over ``target`` (same folder), first giving it the permission bits
+    of the file it replaces, if there is one."""
+    try:
+        os.chmod(temporary, stat.S_IMODE(os.stat(target).st_mode))
+    except FileNotFoundError:
+        pass  # a new file keeps the mode it was created with
+    os.replace(temporary, target)
 
 
 def atomic_write(path: str | os.PathLike, data: bytes) -> None:
@@ -81,11 +88,11 @@ def atomic_write(path: str | os.PathLike, data: bytes) -> None:
     keeps its mode, a symlink is followed and its target replaced).
     """
     target = output_target(path)
-    temporary = create_temporary(target)
+    handle, temporary = _open_temporary(target)
     try:
-        with open(temporary, "wb") as stream:
+        with os.fdopen(handle, "wb") as stream:
             stream.write(data)
-        os.replace(temporary, target)
+        replace_with_temporary(temporary, target)
     except BaseException:
         temporary.unlink(missing_ok=True)
         raise

@@ -11,7 +11,12 @@ import pandas as pd
 from bayes_home.steplog import read_step_log, step_log_to_episodes
 from inference.diagnostic_plots import plot_posterior, plot_ppc, plot_trace
 from inference.diagnostics import CHAIN_METHODS, CI_PROB, NutsConfig, run_diagnostics
-from inference.files import check_output_folder, create_temporary, output_target
+from inference.files import (
+    check_output_folder,
+    create_temporary,
+    output_target,
+    replace_with_temporary,
+)
 
 __all__ = ["OUTPUT_FILES", "add_parser", "run_diagnose", "write_outputs"]
 
@@ -46,11 +51,11 @@ def _positive_int(text: str) -> int:
 def write_outputs(result, key, episodes, out_dir: str | os.PathLike) -> list[Path]:
     """Render every output, then move them into ``out_dir`` together.
 
-    Each file is first written to a temporary name inside ``out_dir``; only when all six exist
-    are they renamed (``os.replace``) to their final names. On an error the temporaries are
-    removed and no output file is created or replaced. Modes and symlinks as ``atomic_write``:
-    a new file gets ``0o666 & ~umask``, a replaced one keeps its mode, a symlink's target is
-    replaced (its temporary staged in the target's folder).
+    Each file is first written to a temporary name beside its target; only when all six exist
+    are they renamed (``replace_with_temporary``) to their final names. On an error the
+    temporaries are removed and no output file is created or replaced. Modes and symlinks as
+    ``atomic_write``: a new file gets ``0o666 & ~umask``, a replaced one keeps its mode, a
+    symlink's target is replaced (its temporary staged in the target's folder).
     """
     out_dir = Path(out_dir)
     staged: dict[str, Path] = {}
@@ -72,7 +77,7 @@ def write_outputs(result, key, episodes, out_dir: str | os.PathLike) -> list[Pat
         for name, figure in figures.items():
             figure.savefig(stage(name), format="png", dpi=110)
         for name, temporary in staged.items():
-            os.replace(temporary, output_target(out_dir / name))
+            replace_with_temporary(temporary, output_target(out_dir / name))
     except BaseException:
         for temporary in staged.values():
             temporary.unlink(missing_ok=True)

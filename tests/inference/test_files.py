@@ -33,7 +33,7 @@ def test_a_new_file_gets_the_mode_of_a_plain_open(tmp_path, umask_022):
 def test_replacing_a_file_keeps_its_mode(tmp_path, umask_022):
     path = tmp_path / "out.txt"
     path.write_bytes(b"old")
-    for mode in (0o640, 0o664):  # one narrower, one wider than the umask allows a new file
+    for mode in (0o640, 0o664, 0o444):  # narrower, wider than a new file's; read-only
         path.chmod(mode)
         atomic_write(path, b"new")
         assert _mode(path) == mode and path.read_bytes() == b"new"
