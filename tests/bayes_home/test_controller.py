@@ -7,6 +7,8 @@ networks learn next to nothing, which the gate tests lean on (their Q-values dif
 than 1), so these tests check the plumbing and the rules, not how well the SHS does.
 """
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -56,18 +58,24 @@ def run_config(network: str, **overrides) -> NeuralShsConfig:
     return NeuralShsConfig(**(settings | overrides))
 
 
+@functools.cache
+def _applied_play(config: NeuralShsConfig):
+    """jit(vmap) over (key, occupant) of an applied episode, compiled once per config."""
+    shs = make_neural_shs(config, HOME, TRAIN_EPISODES)
+    play = jax.vmap(play_episode(shs, HOME, applied=True), in_axes=(0, None, None, 0, None))
+    return shs, jax.jit(play)
+
+
 def applied_player(config: NeuralShsConfig, network, presses):
     """``play(keys, params, occupants, epsilon) -> (steps, features)``: applied episodes of the
     SHS with ``network`` and the occupants' ``presses`` (3, nT, nH, 5), vmapped over (key,
     occupant)."""
-    shs = make_neural_shs(config, HOME, TRAIN_EPISODES)
+    shs, play = _applied_play(config)
     state = shs.init(jax.random.key(0))
     state = state._replace(
         train_state=state.train_state._replace(online=network), presses=jnp.asarray(presses)
     )
-    play = jax.vmap(play_episode(shs, HOME, applied=True), in_axes=(0, None, None, 0, None))
 
-    @jax.jit
     def run(keys, params, occupants, epsilon):
         _, steps, features = play(keys, state, params, occupants, epsilon)
         return steps, features
