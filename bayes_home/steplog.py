@@ -19,7 +19,12 @@ Writing (:func:`write_step_log`) requires every column. Reading (:func:`read_ste
 inference requires only ``episode, activity, temperature, humidity``: ``valid`` is honoured when
 present (rows with ``valid = 0`` are not observations of the preference), ``occupant`` is kept when
 present (``fit-pool`` needs it), and a row whose temperature or humidity is empty or NaN (a missed
-sensor reading) is skipped and counted, never fatal. :func:`step_log_to_episodes` turns the rows
+sensor reading) is skipped and counted, never fatal. A reading outside -50..70 °C or 0..100 %RH
+(or beyond float32) is refused with its line; one outside 10..30 °C or 30..70 %RH, the range the
+comfort model is meant for, is kept and counted in ``StepLog.notes`` (see
+:mod:`inference.readings`). A repeated column, a header without rows and a row whose field count
+differs from the header's are refused; a UTF-8 byte-order mark is accepted.
+:func:`step_log_to_episodes` turns the rows
 into the padded :class:`models.preferences.EpisodeBatch` the filter and the models consume.
 """
 
@@ -75,6 +80,8 @@ class StepLog:
     Optional columns absent from the file are ``None``. ``valid`` is all True when the file has no
     ``valid`` column. ``episodes_seen`` lists every episode id of the file, including episodes
     whose rows were all skipped, so that an episode left without observations can be reported.
+    ``notes`` are one-line remarks for the user (readings kept although outside the model's
+    range), empty when there is nothing to say.
     """
 
     episode: np.ndarray

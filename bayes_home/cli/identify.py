@@ -33,7 +33,9 @@ preferences, one entry per activity (three for the 12d representation, one for 4
                   "temperature": {"mean": [26.0, 24.0, 22.0], "std": [0.7, 0.7, 0.7]},
                   "humidity": {"mean": [50.0, 50.0, 50.0], "std": [1.2, 1.2, 1.2]}}]}
 
-Temperatures in degC, humidities in %RH. 'bayes-home fit-pool' writes one from a labelled log.
+Temperatures in degC, humidities in %RH; lists of exactly 1 (4d) or 3 (12d) values, means
+within -50..70 degC / 0..100 %RH, every std > 0 and at most the width of that range (120 degC,
+100 %RH). 'bayes-home fit-pool' writes one from a labelled log.
 The log is a step-log CSV ('bayes-home simulate' writes one); only the columns episode,
 activity, temperature and humidity are needed, 'valid' is honoured when present and rows with
 a missing temperature or humidity are skipped."""
