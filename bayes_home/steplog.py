@@ -277,7 +277,8 @@ def _read_rows(path: Path, handle) -> tuple[tuple[str, ...], dict[str, list], se
         if values is None:
             skipped += 1
             continue
-        for name, value in (values | {"line": line}).items():
+        kept["line"].append(line)
+        for name, value in values.items():
             kept[name].append(value)
     if line == 1:
         raise ValueError(f"{path.name}: no rows after the header; a step log needs one row a step")

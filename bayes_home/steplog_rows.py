@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from bayes_home.home import OCCUPANT_ACTIONS, SHS_ACTIONS
-from inference.readings import PHYSICAL_RANGE, UNITS, outside
+from inference.readings import PHYSICAL_RANGE, UNITS
 from models import N_ACTIVITIES
 
 __all__ = ["parse_row"]
@@ -36,14 +36,15 @@ def _parse_reading(text: str | None, column: str, line: int) -> float:
         value = float(text)
     except ValueError:
         raise ValueError(f"{column}: line {line} has {text!r}; expected a number") from None
-    if column in PHYSICAL_RANGE and outside(value, PHYSICAL_RANGE[column]):
-        low, high = PHYSICAL_RANGE[column]
+    if value != value:  # NaN: a missed reading
+        return value
+    low, high = PHYSICAL_RANGE.get(column, (-_FLOAT32_MAX, _FLOAT32_MAX))
+    if not low <= value <= high:  # plain comparisons: this runs for every reading
+        allowed = f"{low:g}..{high:g} {UNITS[column]}" if column in UNITS else "finite in float32"
         raise ValueError(
-            f"{column}: line {line} has {text.strip()!r}; allowed {low:g}..{high:g} "
-            f"{UNITS[column]} (empty for a missed reading)"
+            f"{column}: line {line} has {text.strip()!r}; allowed {allowed} (empty for a missed "
+            "reading)"
         )
-    if not math.isnan(value) and not abs(value) <= _FLOAT32_MAX:
-        raise ValueError(f"{column}: line {line} has {text.strip()!r}; must be finite in float32")
     return value
 
 
