@@ -29,7 +29,8 @@ PAPER_OCCUPANT_MET: dict[str, tuple[float, float, float]] = {
 }
 ACTIVITY_LENGTH = 40  # SPEC §3: progress counter t_k = 0 … 39 (authors' code).
 BAND_PAPER = (0.25, 0.50)  # SPEC §2: the paper's comfort bands d_0.25 (default) and d_0.50.
-# PMV runs over the 7-point scale −3 … +3 (ISO 7730 §4.1): a wider band accepts every TH.
+# PMV runs over the 7-point scale −3 … +3 (ISO 7730 §4.1): a wider band accepts every TH. Bands
+# from users (TOML, --band) are held to it; in code a wider one is the "never uncomfortable" probe.
 BAND_MAX = 3.0
 
 
@@ -38,7 +39,8 @@ def reject(owner: str, name: str, value: Any, allowed: str) -> None:
     raise ValueError(f"{owner}.{name} = {value!r} is not allowed: {allowed}")
 
 
-_TYPE_NAMES = {"float": "a number", "int": "a whole number", "bool": "true or false", "str": "text"}
+# Text fields (a name, a rule) are checked by their own rules, which list what is allowed.
+_TYPE_NAMES = {"float": "a number", "int": "a whole number", "bool": "true or false"}
 
 
 def _has_type(value: Any, annotation: str) -> bool:
@@ -165,10 +167,17 @@ class OccupantSpec:
         if not self.clothing >= 0:
             reject(owner, "clothing", self.clothing, "a non-negative insulation in clo")
         check_iso_range(owner, "clothing", self.clothing, "clo")
-        if not 0 < self.band <= BAND_MAX:
-            reject(owner, "band", self.band,
+        if not self.band > 0:
+            reject(owner, "band", self.band, "a positive PMV half-width such as 0.25 or 0.5")
+
+    def check_user_band(self) -> OccupantSpec:
+        """Refuse a band above ``BAND_MAX`` (from a config file or --band): |PMV| ≤ 3 on the
+        whole scale, so such an occupant is never uncomfortable; returns the spec."""
+        if self.band > BAND_MAX:
+            reject(f"occupant {self.name!r}", "band", self.band,
                    f"a positive PMV half-width ≤ {BAND_MAX:g} such as 0.25 or 0.5 "
-                   f"(PMV spans ±{BAND_MAX:g}, a wider band accepts every TH)")  # fmt: skip
+                   f"(PMV spans ±{BAND_MAX:g}: a wider band accepts every TH)")  # fmt: skip
+        return self
 
     @classmethod
     def paper(cls, name: str, band: float = 0.25) -> OccupantSpec:
@@ -352,4 +361,7 @@ def load_config(path: str | Path) -> SimulationConfig:
         raise ValueError(f"{path}: is a folder, not a TOML config file") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise ValueError(f"{path}: not a valid TOML file ({error})") from None
-    return SimulationConfig.from_dict(values)
+    config = SimulationConfig.from_dict(values)
+    for spec in config.occupants:
+        spec.check_user_band()
+    return config

@@ -167,6 +167,7 @@ def test_load_config_rejects_bad_files_by_name(tmp_path, text, parts):
     ("text", "parts"),
     [
         ("[[occupants]]\nname = 'x'\nmet = [1, 1, 1]\nband = '0.5'\n", ("band = '0.5'", "number")),
+        ("[[occupants]]\nname = 'x'\nmet = [1, 1, 1]\nband = 7\n", ("'x'.band = 7", "≤ 3")),
         ("[[occupants]]\nname = 'x'\nmet = [1, 1, 1]\nclothing = 'x'\n", ("clothing = 'x'",)),
         ("[[occupants]]\nname = 'x'\nmet = '1.2'\n", ("met = '1.2'", "a list of 3")),
         ("[[occupants]]\nname = 'x'\nmet = [1, 'a', 1]\n", ("met = [1, 'a', 1]", "numbers")),
@@ -200,7 +201,10 @@ def test_load_config_of_a_folder_is_a_value_error(tmp_path):
         (lambda: OccupantSpec("x", met=(0.1, 1, 1)), ("met = (0.1, 1, 1)", "0.8–4 met", "ISO")),
         (lambda: OccupantSpec("x", met=(1, 1, 10)), ("met = (1, 1, 10)", "0.8–4 met")),
         (lambda: OccupantSpec("x", met=(1, 1, 1), clothing=10.0), ("clothing = 10.0", "0–2 clo")),
-        (lambda: OccupantSpec("x", met=(1, 1, 1), band=7.0), ("band = 7.0", "≤ 3", "±3")),
+        (
+            lambda: OccupantSpec("x", met=(1, 1, 1), band=7.0).check_user_band(),
+            ("band = 7.0", "≤ 3", "±3"),
+        ),
         (lambda: HomeConfig(mean_radiant_temperature=500.0), ("temperature = 500.0", "10–40 °C")),
         (lambda: HomeConfig(air_speed=2.0), ("home.air_speed = 2.0", "0–1 m/s")),
         (lambda: HomeConfig(external_work=-1.0), ("home.external_work = -1.0",)),

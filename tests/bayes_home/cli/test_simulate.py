@@ -153,6 +153,7 @@ def test_table_output_names_every_occupant(first_run):
         (["--episodes", "0"], "--episodes = 0"),
         (["--training-episodes", "0"], "training.episodes = 0"),
         (["--band", "-0.5"], "band = -0.5"),
+        (["--band", "7"], "band = 7.0 is not allowed: .*≤ 3"),
     ],
 )
 def test_bad_arguments_raise_value_error_naming_the_value(argv, message):
