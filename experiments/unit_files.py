@@ -12,6 +12,7 @@ import hashlib
 import io
 import json
 import subprocess
+import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -81,10 +82,24 @@ def save_unit(
 def read_unit(
     path: Path, record: Mapping[str, Any], result_type: type, code: Mapping[str, Any]
 ) -> tuple[Any, str | None]:
-    """(the unit at ``path`` or None, why a saved unit was made by other code or None)."""
+    """(the unit at ``path`` or None, why a saved unit is not reused or None): a unit of other
+    settings is silently not reused; one of other code, or a file that cannot be read as a
+    unit, is not reused with the reason."""
     if not path.exists():
         return None, None
-    with np.load(path) as data:
+    try:
+        return _read_unit_file(path, record, result_type, code)
+    except OSError as error:
+        return None, f"unreadable ({error.strerror or error})"
+    except (ValueError, KeyError, zipfile.BadZipFile):  # numpy calls any non-archive "pickled"
+        return None, "not a unit file (an .npz archive with a record and the result's arrays)"
+
+
+def _read_unit_file(
+    path: Path, record: Mapping[str, Any], result_type: type, code: Mapping[str, Any]
+) -> tuple[Any, str | None]:
+    """``read_unit`` of a file that exists; numpy's and zipfile's errors pass through."""
+    with np.load(path, allow_pickle=False) as data:
         if str(data["record"]) != json.dumps(record, sort_keys=True):
             return None, None
         if not set(result_type._fields) <= set(data.files):

@@ -200,6 +200,15 @@ def test_a_unit_saved_without_a_code_version_is_recomputed(folder, capsys):
     assert "unit u: saved without a code revision" in capsys.readouterr().err
 
 
+def test_an_unreadable_unit_file_is_recomputed(folder, capsys):
+    (folder / "units").mkdir(parents=True)
+    (folder / "units" / "u.npz").write_bytes(b"not a zip file")
+    calls = []
+    run([cheap_unit("u", calls)], folder, resume=True)
+    assert calls == ["u"]
+    assert "unit u: not a unit file (an .npz archive" in capsys.readouterr().err
+
+
 def test_an_unselected_unit_of_other_code_is_left_out(folder, code, capsys):
     calls = []
     run([cheap_unit("a", calls), cheap_unit("b", calls)], folder)
