@@ -255,7 +255,8 @@ def _columns_present(path: Path, reader: csv.DictReader) -> tuple[str, ...]:
         )
     missing = [name for name in REQUIRED_COLUMNS if name not in header]
     if missing:
-        found = ", ".join(header) if header else "none (empty file)"
+        shown = [name if name.isprintable() else repr(name) for name in header]  # one line
+        found = ", ".join(shown) if header else "none (empty file)"
         raise ValueError(
             f"{path.name}: missing column(s) {', '.join(missing)}; "
             f"required are {', '.join(REQUIRED_COLUMNS)}; found: {found}"

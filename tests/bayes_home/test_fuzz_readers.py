@@ -31,7 +31,9 @@ _CHECKS = [HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
 _SETTINGS = settings(max_examples=100, deadline=None, suppress_health_check=_CHECKS)
 _CLI_SETTINGS = settings(max_examples=12, deadline=None, suppress_health_check=_CHECKS)
 
-_NAMES = st.sampled_from((*STEP_LOG_COLUMNS, "extra", "", " humidity", "Episode"))
+_NAMES = st.one_of(
+    st.sampled_from((*STEP_LOG_COLUMNS, "extra", "", " humidity", "Episode")), st.text(max_size=4)
+)
 _NUMBER_TEXT = st.one_of(
     st.integers(-3, 40).map(str),
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
