@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
         return code
     except BrokenPipeError:
         return _quiet_broken_pipe()
-    except ValueError as error:
+    except (ValueError, FileNotFoundError) as error:
         print(f"bayes-home {args.command}: error: {error}", file=sys.stderr)
         return 2
     except OSError as error:  # a file that cannot be read or written: name it, no traceback

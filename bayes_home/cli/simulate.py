@@ -137,8 +137,8 @@ def _check_arguments(args: argparse.Namespace) -> None:
     if args.log is not None:
         check_output_file(args.log, "--log")
         check_output_file(args.log.with_suffix(".run.json"), "--log's run record")
-    if args.occupants_file is not None:
-        check_output_file(args.occupants_file, "--occupants-file")
+    if args.occupants_file is not None and not args.occupants_file.is_file():
+        check_output_file(args.occupants_file, "--occupants-file")  # to be written after training
 
 
 def _trained(config: SimulationConfig, seed: int, path: Path | None, quiet: bool):
