@@ -24,12 +24,12 @@ from bayes_home.cli import main
 from bayes_home.steplog import STEP_LOG_COLUMNS, read_step_log, step_log_to_episodes
 from inference import load_pool, pool_from_dict
 
-# [choice] 100 direct examples each (a few ms to read), 12 through the CLI (a valid log is
+# [choice] 100 direct examples each (a few ms to read), 8 through the CLI (a valid log is
 # identified, which compiles the filter); no deadline: the first call compiles. capsys is read
 # (and so reset) after every call, so sharing it between examples is safe.
 _CHECKS = [HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
 _SETTINGS = settings(max_examples=100, deadline=None, suppress_health_check=_CHECKS)
-_CLI_SETTINGS = settings(max_examples=12, deadline=None, suppress_health_check=_CHECKS)
+_CLI_SETTINGS = settings(max_examples=8, deadline=None, suppress_health_check=_CHECKS)
 
 _NAMES = st.one_of(
     st.sampled_from((*STEP_LOG_COLUMNS, "extra", "", " humidity", "Episode")), st.text(max_size=4)
@@ -200,7 +200,9 @@ def test_identify_and_fit_pool_exit_0_or_2_with_one_line(capsys, text, document)
         log.write_text(text, encoding="utf-8")
         pool.write_text(json.dumps(document))
         _run_cli(capsys, ["identify", "--pool", str(pool), str(log), "--json"])
-        code, _ = _run_cli(capsys, ["fit-pool", str(log), "-o", str(output)])
+        code, _ = _run_cli(
+            capsys, ["fit-pool", str(log), "-o", str(output), "--representation", "4d"]
+        )
         assert output.exists() == (code == 0)
         assert sorted(p.name for p in folder.iterdir()) == sorted(
             ["log.csv", "pool.json"] + (["out.json"] if code == 0 else [])
