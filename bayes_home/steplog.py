@@ -271,8 +271,8 @@ def _read_rows(path: Path, handle) -> tuple[tuple[str, ...], dict[str, list], se
     kept: dict[str, list] = {name: [] for name in (*present, "line")}
     episodes_seen: set[int] = set()
     skipped = 0
-    line = 1
-    for line, row in enumerate(reader, start=2):  # line 1 is the header
+    for row in reader:
+        line = reader.line_num  # the file's line (blank lines and quoted line breaks count)
         episode, values = parse_row(row, present, line)
         episodes_seen.add(episode)
         if values is None:
@@ -281,7 +281,7 @@ def _read_rows(path: Path, handle) -> tuple[tuple[str, ...], dict[str, list], se
         kept["line"].append(line)
         for name, value in values.items():
             kept[name].append(value)
-    if line == 1:
+    if not episodes_seen:  # every row adds its episode, so no id means no row
         raise ValueError(f"{path.name}: no rows after the header; a step log needs one row a step")
     return present, kept, episodes_seen, skipped
 

@@ -305,3 +305,10 @@ def test_episodes_take_linear_time():
     episodes, _, labels = step_log_to_episodes(log)
     assert time.perf_counter() - start < 1.0
     assert np.asarray(episodes.mask).shape == (n // 2, 2) and len(labels) == n // 2
+
+
+def test_errors_name_the_file_line_after_blank_lines(tmp_path):
+    path = tmp_path / "log.csv"
+    path.write_text("episode,activity,temperature,humidity\n0,0,26,50\n\n\n0,0,26,150\n")
+    with pytest.raises(ValueError, match="humidity: line 5 has '150'"):
+        read_step_log(path)
