@@ -207,26 +207,9 @@ def rollout_summary(records: StepRecord, names: tuple[str, ...]) -> dict[str, An
 
 def log_columns(records: StepRecord, names: tuple[str, ...]) -> dict[str, np.ndarray]:
     """Step-log columns of the real (non-padding) steps; episodes numbered occupant by occupant."""
-    n_occupants, n_episodes, n_steps = records.active.shape
-    active = records.active.reshape(-1, n_steps)
-    episode = np.broadcast_to(np.arange(n_occupants * n_episodes)[:, None], active.shape)
-    step = np.broadcast_to(np.arange(n_steps)[None, :], active.shape)
-
-    def flat(values):
-        return np.asarray(values).reshape(-1, n_steps)[active]
-
-    return {
-        "episode": episode[active],
-        "step": step[active],
-        "occupant": np.asarray(names)[flat(records.occupant)],
-        "activity": flat(records.activity),
-        "temperature": flat(records.temperature),
-        "humidity": flat(records.humidity),
-        "occupant_action": flat(records.occupant_action),
-        "shs_action": flat(records.shs_action),
-        "valid": flat(records.valid).astype(np.int64),
-        "reward": flat(records.reward),
-    }
+    n_steps = records.active.shape[-1]
+    homes = jax.tree.map(lambda values: np.asarray(values).reshape(-1, n_steps), records)
+    return chunk_log_columns(0, homes, names)
 
 
 def chunk_log_columns(first: int, records: StepRecord, names: tuple[str, ...]) -> dict:
