@@ -28,8 +28,13 @@ from inference import load_pool, pool_from_dict
 # identified, which compiles the filter); no deadline: the first call compiles. capsys is read
 # (and so reset) after every call, so sharing it between examples is safe.
 _CHECKS = [HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
-_SETTINGS = settings(max_examples=100, deadline=None, suppress_health_check=_CHECKS)
-_CLI_SETTINGS = settings(max_examples=8, deadline=None, suppress_health_check=_CHECKS)
+# derandomize: the same examples on every run, so a CI run cannot differ from the last local one
+_SETTINGS = settings(
+    max_examples=100, deadline=None, suppress_health_check=_CHECKS, derandomize=True
+)
+_CLI_SETTINGS = settings(
+    max_examples=8, deadline=None, suppress_health_check=_CHECKS, derandomize=True
+)
 
 _NAMES = st.one_of(
     st.sampled_from((*STEP_LOG_COLUMNS, "extra", "", " humidity", "Episode")), st.text(max_size=4)

@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from bayes_home import cli
@@ -100,6 +100,11 @@ ARGUMENTS = st.fixed_dictionaries(
 )
 
 
+# The settings the trained file was made with (tests/bayes_home/conftest.py): a line that must
+# give a result, so that the result branch is always exercised.
+VALID = {"--config": "[training]\nepisodes = 50\nchunk_episodes = 25\n", "--episodes": "3"}
+
+
 def command_line(arguments: dict, folder: Path) -> list[str]:
     """The argv of one example; paths inside ``folder``, the config written there."""
     argv = ["simulate", "--no-progress", "--json"]
@@ -151,9 +156,11 @@ def test_simulate_gives_a_result_or_one_line_naming_the_problem(trained_file):
         max_examples=MAX_EXAMPLES,
         deadline=None,
         database=None,
+        derandomize=True,  # the same examples on every run: CI cannot be unlucky
         suppress_health_check=[HealthCheck.too_slow],
     )
     @given(arguments=ARGUMENTS)
+    @example(arguments=VALID)
     def simulate_any(arguments):
         with tempfile.TemporaryDirectory() as name:
             folder = Path(name)

@@ -92,6 +92,7 @@ def command_lines(draw):
 @settings(
     max_examples=MAX_EXAMPLES,
     deadline=None,
+    derandomize=True,  # the same examples on every run
     suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 @given(words=command_lines())
