@@ -25,10 +25,9 @@ TEST_DATA = Path(__file__).resolve().parent / "data"
 # Files whose expensive fixtures compile the same programs (or build the same session fixture):
 # with ``pytest -n N --dist loadfile`` (``make test``) each group runs in one process, one file
 # after the other, so the later files reuse the first one's compilations instead of compiling
-# them at the same time in another process.
+# them at the same time in another process. (The two NUTS files are not grouped: their fits differ
+# and compile apart anyway — together they made one worker's queue 5 minutes long.)
 SHARED_COMPILATION = {
-    "tests/bayes_home/cli/test_diagnose.py": "NUTS on 20 episodes of 120 steps",
-    "tests/inference/test_diagnostics.py": "NUTS on 20 episodes of 120 steps",
     "tests/bayes_home/cli/test_reproduce.py": "the tiny Experiment A run",
     "tests/experiments/test_exp_a.py": "the tiny Experiment A run",
     "tests/experiments/test_report.py": "the tiny Experiment A run",
