@@ -31,18 +31,14 @@ CHUNK_HOMES = 4096
 
 
 def simulate(trained: TrainedOccupants, episodes: int, seed: int) -> StepRecord:
-    """Run every trained occupant alone for ``episodes`` episodes, all homes vmapped at once.
+    """Run every trained occupant alone for ``episodes`` episodes, all homes vmapped at once
+    (``simulate_chunks`` in one chunk).
 
     Returns records of shape (n_occupants, episodes, max_steps).
     """
-    if not (isinstance(episodes, int) and episodes >= 1):
-        raise ValueError(f"episodes = {episodes!r} is not allowed: a whole number ≥ 1")
     n = len(trained.names)
-    rollout = make_batched_rollout(trained.config.home, trained.config.training)
-    keys = jax.random.split(jax.random.key(seed), n * episodes)
-    occupants = jnp.repeat(jnp.arange(n), episodes)
-    records = rollout(keys, trained.params(), occupants)
-    return jax.tree.map(lambda x: np.asarray(x).reshape(n, episodes, -1), records)
+    ((_, records),) = simulate_chunks(trained, episodes, seed, chunk=n * episodes)
+    return jax.tree.map(lambda x: x.reshape(n, episodes, -1), records)
 
 
 def home_keys(seed: int, total: int, start: int, stop: int) -> jax.Array:
