@@ -167,17 +167,10 @@ class OccupantSpec:
         if not self.clothing >= 0:
             reject(owner, "clothing", self.clothing, "a non-negative insulation in clo")
         check_iso_range(owner, "clothing", self.clothing, "clo")
-        if not self.band > 0:
-            reject(owner, "band", self.band, "a positive PMV half-width such as 0.25 or 0.5")
-
-    def check_user_band(self) -> OccupantSpec:
-        """Refuse a band above ``BAND_MAX`` (from a config file or --band): |PMV| ≤ 3 on the
-        whole scale, so such an occupant is never uncomfortable; returns the spec."""
-        if self.band > BAND_MAX:
-            reject(f"occupant {self.name!r}", "band", self.band,
+        if not 0 < self.band <= BAND_MAX:
+            reject(owner, "band", self.band,
                    f"a positive PMV half-width ≤ {BAND_MAX:g} such as 0.25 or 0.5 "
                    f"(PMV spans ±{BAND_MAX:g}: a wider band accepts every TH)")  # fmt: skip
-        return self
 
     @classmethod
     def paper(cls, name: str, band: float = 0.25) -> OccupantSpec:
@@ -361,7 +354,4 @@ def load_config(path: str | Path) -> SimulationConfig:
         raise ValueError(f"{path}: is a folder, not a TOML config file") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise ValueError(f"{path}: not a valid TOML file ({error})") from None
-    config = SimulationConfig.from_dict(values)
-    for spec in config.occupants:
-        spec.check_user_band()
-    return config
+    return SimulationConfig.from_dict(values)

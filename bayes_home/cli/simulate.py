@@ -114,9 +114,7 @@ def resolve_config(args: argparse.Namespace) -> SimulationConfig:
             known = sorted(set(defined) | set(PAPER_OCCUPANT_MET))
             raise ValueError(f"unknown occupant {name!r}: choose from {', '.join(known)}")
     if args.band is not None:
-        occupants = [
-            dataclasses.replace(spec, band=args.band).check_user_band() for spec in occupants
-        ]
+        occupants = [dataclasses.replace(spec, band=args.band) for spec in occupants]
     training = config.training
     if args.training_episodes is not None:
         training = dataclasses.replace(training, episodes=args.training_episodes)

@@ -202,7 +202,7 @@ def test_load_config_of_a_folder_is_a_value_error(tmp_path):
         (lambda: OccupantSpec("x", met=(1, 1, 10)), ("met = (1, 1, 10)", "0.8–4 met")),
         (lambda: OccupantSpec("x", met=(1, 1, 1), clothing=10.0), ("clothing = 10.0", "0–2 clo")),
         (
-            lambda: OccupantSpec("x", met=(1, 1, 1), band=7.0).check_user_band(),
+            lambda: OccupantSpec("x", met=(1, 1, 1), band=7.0),
             ("band = 7.0", "≤ 3", "±3"),
         ),
         (lambda: HomeConfig(mean_radiant_temperature=500.0), ("temperature = 500.0", "10–40 °C")),

@@ -23,7 +23,7 @@ HUMIDITIES = np.arange(30.0, 71.0, 5.0)
 CONTINUE, LEAVE, SET_TH = 0, 1, 2  # activity-level actions
 INC_T, DEC_T, INC_H, DEC_H = 0, 1, 2, 3  # TH-option actions, same codes as the SHS's
 # A band so wide that no grid point is uncomfortable: rewards are the schedules alone.
-UNFUSSY = OccupantSpec("unfussy", met=(1.2, 1.2, 1.2), band=5.0)
+UNFUSSY = OccupantSpec("unfussy", met=(1.2, 1.2, 1.2), band=3.0)  # |PMV| ≤ 1.8 on the grid
 TEMPERATURE_MOVE = {0: 1, 1: -1}  # SHS/TH action code -> grid steps
 HUMIDITY_MOVE = {2: 1, 3: -1}
 
