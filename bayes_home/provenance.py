@@ -26,12 +26,18 @@ from typing import Any
 
 from inference.files import atomic_write, create_temporary, output_target
 
-__all__ = ["LogWithRecord", "record_describes_log", "run_metadata", "write_run_metadata"]
+__all__ = [
+    "LogWithRecord",
+    "git_revision",
+    "record_describes_log",
+    "run_metadata",
+    "write_run_metadata",
+]
 
 _PACKAGES = ("bayes-home", "jax", "jaxlib", "numpyro", "arviz", "numpy", "scipy", "matplotlib")
 
 
-def _git_revision() -> str | None:
+def git_revision() -> str | None:
     """The source tree's git revision (with '+dirty' when it has uncommitted changes), if any."""
     source = Path(__file__).resolve().parent
     try:
@@ -64,7 +70,7 @@ def run_metadata(config: dict[str, Any], seeds: list[int], command: list[str]) -
         "seeds": seeds,
         "versions": versions,
         "python": platform.python_version(),
-        "git_revision": _git_revision(),
+        "git_revision": git_revision(),
         "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     }
 

@@ -19,7 +19,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from bayes_home.provenance import _git_revision
+from bayes_home.provenance import git_revision
 from inference.files import atomic_write
 
 __all__ = ["code_version", "load_unit", "read_unit", "save_unit"]
@@ -44,7 +44,7 @@ def code_version() -> dict[str, Any]:
     checkout), whether the tree has uncommitted changes to tracked files, and for a dirty tree a
     digest of those changes, so that two dirty trees match only with the same changes
     (untracked files are not looked at)."""
-    revision = _git_revision()  # the revision run.json records ("+dirty" when dirty)
+    revision = git_revision()  # the revision run.json records ("+dirty" when dirty)
     if revision is None:
         return {"git_revision": None, "dirty": False, "changes": None}
     dirty = revision.endswith("+dirty")

@@ -135,16 +135,24 @@ def test_the_csv_reader_returns_a_log_or_one_line(text):
     assert np.all(np.abs(np.asarray(episodes.temperature)[mask]) <= 70)
 
 
+def _read_bytes_or_one_line(name: str, content: bytes, read) -> None:
+    """``read`` a file of ``content``: a result or a one-line ValueError, nothing else."""
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / name
+        path.write_bytes(content)
+        try:
+            read(path)
+        except ValueError as error:
+            _assert_one_line(error)
+
+
 @_SETTINGS
 @given(data=st.binary(max_size=60))
 def test_the_csv_reader_survives_arbitrary_bytes(data):
-    with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / "log.csv"
-        path.write_bytes(b"episode,activity,temperature,humidity\n" + data)
-        try:
-            step_log_to_episodes(read_step_log(path))
-        except ValueError as error:
-            _assert_one_line(error)
+    header = b"episode,activity,temperature,humidity\n"
+    _read_bytes_or_one_line(
+        "log.csv", header + data, lambda path: step_log_to_episodes(read_step_log(path))
+    )
 
 
 @_SETTINGS
@@ -164,13 +172,7 @@ def test_the_pool_reader_returns_a_pool_or_one_line(document):
 @_SETTINGS
 @given(data=st.binary(max_size=40))
 def test_the_pool_file_reader_survives_arbitrary_bytes(data):
-    with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / "pool.json"
-        path.write_bytes(b'{"occupants": ' + data)
-        try:
-            load_pool(path)
-        except ValueError as error:
-            _assert_one_line(error)
+    _read_bytes_or_one_line("pool.json", b'{"occupants": ' + data, load_pool)
 
 
 _VALID_POOL = {
