@@ -32,6 +32,9 @@ BAND_PAPER = (0.25, 0.50)  # SPEC §2: the paper's comfort bands d_0.25 (default
 # PMV runs over the 7-point scale −3 … +3 (ISO 7730 §4.1): a wider band accepts every TH. Bands
 # from users (TOML, --band) are held to it; in code a wider one is the "never uncomfortable" probe.
 BAND_MAX = 3.0
+# SPEC §3 [revised] [choice]: clo added to or taken from the outfit day to day (see OccupantSpec).
+CLOTHING_SPREAD = 0.1
+CLOTHING_SPREAD_MAX = 1.0  # half of ISO 7730's 0–2 clo range
 
 
 def reject(owner: str, name: str, value: Any, allowed: str) -> None:
@@ -145,6 +148,21 @@ class OccupantSpec:
     met: tuple[float, float, float]
     clothing: float = 0.5  # SPEC §2: clo = 0.5 in the authors' code.
     band: float = 0.25  # SPEC §2: d_0.25, the paper's default comfort band.
+    # SPEC §3 [revised] [choice]: day-to-day clothing, clo drawn per episode from clothing − s,
+    # clothing, clothing + s (ISO 7730 Annex C: adding or shedding a layer such as a sweater or a
+    # long-sleeved shirt changes an ensemble by 0.1–0.3 clo). 0 = the paper's one outfit.
+    clothing_spread: float = CLOTHING_SPREAD
+
+    @property
+    def clothing_levels(self) -> tuple[float, ...]:
+        """The clo values drawn per episode (one value when ``clothing_spread`` is 0), kept
+        within ISO 7730's 0–2 clo."""
+        if self.clothing_spread == 0:
+            return (self.clothing,)
+        low, high, _, _ = ISO_7730_LIMITS["clo"]
+        return tuple(
+            min(max(self.clothing + self.clothing_spread * step, low), high) for step in (-1, 0, 1)
+        )
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -167,18 +185,26 @@ class OccupantSpec:
         if not self.clothing >= 0:
             reject(owner, "clothing", self.clothing, "a non-negative insulation in clo")
         check_iso_range(owner, "clothing", self.clothing, "clo")
+        if not 0 <= self.clothing_spread <= CLOTHING_SPREAD_MAX:
+            reject(owner, "clothing_spread", self.clothing_spread,
+                   f"0 … {CLOTHING_SPREAD_MAX:g} clo (0 = the same clothing every day)")  # fmt: skip
         if not 0 < self.band <= BAND_MAX:
             reject(owner, "band", self.band,
                    f"a positive PMV half-width ≤ {BAND_MAX:g} such as 0.25 or 0.5 "
                    f"(PMV spans ±{BAND_MAX:g}: a wider band accepts every TH)")  # fmt: skip
 
     @classmethod
-    def paper(cls, name: str, band: float = 0.25) -> OccupantSpec:
-        """The paper's occupant H_a … H_e by letter (SPEC §3)."""
+    def paper(
+        cls, name: str, band: float = 0.25, clothing_spread: float = CLOTHING_SPREAD
+    ) -> OccupantSpec:
+        """The paper's occupant H_a … H_e by letter (SPEC §3), with day-to-day clothing
+        ``clothing_spread`` (0 = the paper's)."""
         if name not in PAPER_OCCUPANT_MET:
             known = ", ".join(PAPER_OCCUPANT_MET)
             raise ValueError(f"unknown occupant {name!r}: the paper's occupants are {known}")
-        return cls(name=name, met=PAPER_OCCUPANT_MET[name], band=band)
+        return cls(
+            name=name, met=PAPER_OCCUPANT_MET[name], band=band, clothing_spread=clothing_spread
+        )
 
 
 CLAMPED_BUTTON_RULES = ("never", "frozen", "always")  # HomeConfig.skip_clamped_buttons
@@ -241,10 +267,17 @@ class TrainingConfig:
     # SPEC §3 [choice]: weight of the authors' PMV-improvement shaping of the TH option; on (1.0)
     # it lets the option learn which way is comfortable in the paper's 350 episodes.
     setting_shaping: float = 1.0
-    optimistic_start: bool = True  # [choice] see bayes_home.home.initial_tables.
-    # [choice] Start each training episode at a random TH (exploring starts), so the frozen
-    # occupant knows its way to comfort from wherever an SHS may leave it, not only from the reset.
-    random_start: bool = False
+    optimistic_start: bool = True  # [choice] see bayes_home.policy.initial_tables.
+    # SPEC §3 [revised] [choice] The occupant starts knowing how comfortable each TH feels
+    # (bayes_home.policy.initial_tables). False = the paper's optimistic (or zero) start.
+    felt_comfort_start: bool = True
+    # SPEC §3 [revised] [choice] Start each training episode at a random TH (exploring starts),
+    # so the frozen occupant knows its way to comfort from wherever an SHS may leave it, not only
+    # from the reset. False = the paper's reset-only training.
+    random_start: bool = True
+    # SPEC §3 [revised] [choice] Probability per step of a random TH push (one grid step, as an
+    # SHS might make) before the learner acts: it learns to recover mid-activity too. 0 = paper.
+    disturbance_rate: float = 0.05
     backward_replay: bool = True  # [choice] replay each episode backwards once it ends.
     chunk_episodes: int = 25  # Episodes per compiled chunk (the progress bar ticks per chunk).
 
@@ -264,6 +297,8 @@ class TrainingConfig:
             reject(
                 "training", "discount_activity_setting", self.discount_activity_setting, "[0, 1]"
             )
+        if not 0 <= self.disturbance_rate <= 1:
+            reject("training", "disturbance_rate", self.disturbance_rate, "a probability in [0, 1]")
         if not 0 <= self.exploration_min <= 1:
             reject("training", "exploration_min", self.exploration_min, "a probability in [0, 1]")
         if not (isinstance(self.chunk_episodes, int) and self.chunk_episodes >= 1):
@@ -320,6 +355,12 @@ class SimulationConfig:
         if len(set(names)) != len(names):
             reject("simulation", "occupants", names, "distinct occupant names")
 
+    @property
+    def clothing_levels(self) -> int:
+        """Clothing levels per occupant, the same for all (3 if any occupant's clothing varies
+        from day to day, else 1); an occupant whose clothing does not vary repeats its one."""
+        return 3 if any(spec.clothing_spread > 0 for spec in self.occupants) else 1
+
     def to_dict(self) -> dict[str, Any]:
         """A JSON/TOML-ready dictionary of the resolved configuration."""
         return dataclasses.asdict(self)
@@ -355,3 +396,22 @@ def load_config(path: str | Path) -> SimulationConfig:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise ValueError(f"{path}: not a valid TOML file ({error})") from None
     return SimulationConfig.from_dict(values)
+
+
+# SPEC §3: the paper's occupant model, kept as an option (reset-only training, one outfit, the
+# optimistic start; a frozen occupant is then the same every day and knows only its own path).
+PAPER_OCCUPANT_TRAINING = {
+    "random_start": False,
+    "disturbance_rate": 0.0,
+    "felt_comfort_start": False,
+}
+
+
+def paper_occupant_model(config: SimulationConfig) -> SimulationConfig:
+    """``config`` with the paper's occupant model: no day-to-day clothing, reset-only training
+    from the optimistic start (``PAPER_OCCUPANT_TRAINING``)."""
+    return dataclasses.replace(
+        config,
+        occupants=tuple(dataclasses.replace(o, clothing_spread=0.0) for o in config.occupants),
+        training=dataclasses.replace(config.training, **PAPER_OCCUPANT_TRAINING),
+    )

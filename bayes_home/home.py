@@ -87,8 +87,8 @@ class HomeParams(NamedTuple):
 
     activity_reward: jax.Array  # (3, 40), reward of continue
     leave_cost: jax.Array  # (3, 40), cost of leave (subtracted)
-    pmv: jax.Array  # (n, 3, nT, nH), PMV of each occupant at each activity and grid point
-    penalty: jax.Array  # (n, 3, nT, nH), comfort penalty of continue (≤ 0)
+    pmv: jax.Array  # (n, C, 3, nT, nH), PMV per occupant, clothing level, activity, grid point
+    penalty: jax.Array  # (n, C, 3, nT, nH), comfort penalty of continue (≤ 0)
     tables: OccupantTables
 
 
@@ -96,6 +96,7 @@ class HomeState(NamedTuple):
     """State of one home during an episode."""
 
     occupant: jax.Array  # int32, index of the occupant who is home (never observed by an SHS)
+    clothing: jax.Array  # int32, the occupant's clothing level today (never observed either)
     temperature_index: jax.Array  # int32, grid index of T
     humidity_index: jax.Array  # int32, grid index of H
     progress: jax.Array  # int32 (3,), progress t_k of each activity, 40 = complete
@@ -150,25 +151,31 @@ def home_params(
     tables: OccupantTables | None = None,
     training: TrainingConfig | None = None,
 ) -> HomeParams:
-    """Tabulate PMV and comfort penalty once per occupant (SPEC §2) and bundle the schedules."""
+    """Tabulate PMV and comfort penalty once per occupant and clothing level (SPEC §2) and
+    bundle the schedules. Every occupant gets the same number of levels (the most any has): one
+    whose clothing does not vary repeats its one level."""
     grid = home.grid
+    n_levels = max(len(spec.clothing_levels) for spec in occupants)
     pmv = np.stack(
         [
-            np.asarray(
-                pmv_grid(
-                    grid.temperatures,
-                    grid.humidities,
-                    np.asarray(spec.met),
-                    spec.clothing,
-                    home.mean_radiant_temperature,
-                    home.air_speed,
-                    home.external_work,
+            [
+                np.asarray(
+                    pmv_grid(
+                        grid.temperatures,
+                        grid.humidities,
+                        np.asarray(spec.met),
+                        clothing,
+                        home.mean_radiant_temperature,
+                        home.air_speed,
+                        home.external_work,
+                    )
                 )
-            )
+                for clothing in np.resize(spec.clothing_levels, n_levels)
+            ]
             for spec in occupants
         ]
     ).astype(np.float32)
-    bands = np.array([spec.band for spec in occupants], dtype=np.float32)[:, None, None, None]
+    bands = np.array([spec.band for spec in occupants], dtype=np.float32)[:, None, None, None, None]
     penalty = np.asarray(comfort_penalty(pmv, bands), dtype=np.float32)
     return HomeParams(
         activity_reward=jnp.asarray(activity_rewards()),
@@ -176,7 +183,9 @@ def home_params(
         pmv=jnp.asarray(pmv),
         penalty=jnp.asarray(penalty),
         tables=(
-            initial_tables(len(occupants), home, training or TrainingConfig())
+            initial_tables(
+                len(occupants), home, training or TrainingConfig(), n_levels, (pmv, penalty)
+            )
             if tables is None
             else tables
         ),
@@ -192,10 +201,10 @@ def _move(temperature_index, humidity_index, th_action, n_temperatures, n_humidi
     return temperature_index, humidity_index
 
 
-def _choose_activity(key, tables, occupant, progress, epsilon):
+def _choose_activity(key, tables, occupant, clothing, progress, epsilon):
     """The root's ε-greedy choice among the unfinished activities."""
     unfinished = progress < ACTIVITY_LENGTH
-    q = tables.root[occupant, progress[0], progress[1], progress[2]]
+    q = tables.root[occupant, clothing, progress[0], progress[1], progress[2]]
     return epsilon_greedy(key, q, epsilon, unfinished)
 
 
@@ -203,9 +212,15 @@ def _observe(state: HomeState) -> Observation:
     return Observation(state.activity, state.temperature_index, state.humidity_index)
 
 
-def _reset(home: HomeConfig, key, params: HomeParams, occupant, epsilon=0.0):
-    """``(observation, state)`` at the start of an episode with ``occupant`` home."""
+def _reset(home: HomeConfig, key, params: HomeParams, occupant, epsilon=0.0, clothing=None):
+    """``(observation, state)`` at the start of an episode with ``occupant`` home, dressed at
+    ``clothing`` (a level index), or at a level drawn uniformly when ``clothing`` is None."""
     grid = home.grid
+    n_levels = params.pmv.shape[1]
+    if clothing is None and n_levels > 1:  # one level draws nothing: the paper's key streams
+        key, key_clothing = jax.random.split(key)
+        clothing = jax.random.randint(key_clothing, (), 0, n_levels)
+    clothing = jnp.asarray(0 if clothing is None else clothing, jnp.int32)
     key_start, key_root = jax.random.split(key)
     if grid.random_reset:
         key_t, key_h = jax.random.split(key_start)
@@ -215,9 +230,10 @@ def _reset(home: HomeConfig, key, params: HomeParams, occupant, epsilon=0.0):
         t_index, h_index = (jnp.int32(index) for index in grid.reset_index)
     progress = jnp.zeros(N_ACTIVITIES, jnp.int32)
     occupant = jnp.asarray(occupant, jnp.int32)
-    activity = _choose_activity(key_root, params.tables, occupant, progress, epsilon)
+    activity = _choose_activity(key_root, params.tables, occupant, clothing, progress, epsilon)
     state = HomeState(
         occupant=occupant,
+        clothing=clothing,
         temperature_index=jnp.asarray(t_index, jnp.int32),
         humidity_index=jnp.asarray(h_index, jnp.int32),
         progress=progress,
@@ -255,7 +271,7 @@ def _transition(home: HomeConfig, training: TrainingConfig, key, state: HomeStat
     key_activity, key_setting, key_root = jax.random.split(key, 3)
     grid = home.grid
     n_t, n_h = grid.n_temperatures, grid.n_humidities
-    tables, i = params.tables, state.occupant
+    tables, i, c = params.tables, state.occupant, state.clothing
     shs_action = jnp.asarray(shs_action, jnp.int32)
     # 1. The SHS acts first (unless it is in shadow mode).
     t_index, h_index = state.temperature_index, state.humidity_index
@@ -265,8 +281,8 @@ def _transition(home: HomeConfig, training: TrainingConfig, key, state: HomeStat
     k = state.activity
     t = state.progress[k]
     choice, th_action = _occupant_choice(
-        home, (key_activity, key_setting), tables.activity[i, k, t, t_index, h_index],
-        tables.setting[i, k, t_index, h_index], t_index, h_index, epsilon, learning,
+        home, (key_activity, key_setting), tables.activity[i, c, k, t, t_index, h_index],
+        tables.setting[i, c, k, t_index, h_index], t_index, h_index, epsilon, learning,
     )  # fmt: skip
     setting = choice == SET_TH
     next_t_index, next_h_index = _move(
@@ -275,7 +291,7 @@ def _transition(home: HomeConfig, training: TrainingConfig, key, state: HomeStat
     reward = jnp.select(
         [choice == CONTINUE, choice == LEAVE],
         [
-            params.activity_reward[k, t] + params.penalty[i, k, t_index, h_index],
+            params.activity_reward[k, t] + params.penalty[i, c, k, t_index, h_index],
             -params.leave_cost[k, t],
         ],
         -training.setting_effort,
@@ -289,7 +305,7 @@ def _transition(home: HomeConfig, training: TrainingConfig, key, state: HomeStat
     stint_return = state.stint_return + state.stint_discount * reward
     stint_discount = state.stint_discount * training.discount_root
     experience = Experience(
-        live=~state.done, occupant=i, activity=k, progress=t, temperature_index=t_index,
+        live=~state.done, occupant=i, clothing=c, activity=k, progress=t, temperature_index=t_index,
         humidity_index=h_index, choice=choice, th_action=th_action, reward=reward,
         next_progress=jnp.minimum(next_progress[k], ACTIVITY_LENGTH - 1),
         next_temperature_index=next_t_index, next_humidity_index=next_h_index,
@@ -302,12 +318,13 @@ def _transition(home: HomeConfig, training: TrainingConfig, key, state: HomeStat
     # 3. After a leave or a completion the root picks the next unfinished activity.
     next_activity = jnp.where(
         stint_over & ~all_complete,
-        _choose_activity(key_root, tables, i, next_progress, epsilon),
+        _choose_activity(key_root, tables, i, c, next_progress, epsilon),
         k,
     ).astype(jnp.int32)
     record = _record(home, state, experience, shs_action, jnp.where(setting, 2 + th_action, choice))
     new_state = HomeState(
         occupant=i,
+        clothing=c,
         temperature_index=next_t_index.astype(jnp.int32),
         humidity_index=next_h_index.astype(jnp.int32),
         progress=next_progress,

@@ -56,8 +56,8 @@ class TrainedOccupants(NamedTuple):
 
     config: SimulationConfig
     seed: int
-    tables: OccupantTables  # leading axis: occupant (in config.occupants order)
-    training_metrics: EpisodeMetrics  # (n_occupants, episodes)
+    tables: OccupantTables  # leading axes: occupant (config.occupants order), clothing level
+    training_metrics: EpisodeMetrics  # (n_occupants, clothing levels, episodes)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -92,15 +92,13 @@ def episode_metrics(records: StepRecord) -> EpisodeMetrics:
     )
 
 
-def _single_occupant_tables(tables: OccupantTables) -> OccupantTables:
-    return jax.tree.map(lambda table: table[None], tables)
-
-
 def make_train_chunk(config: SimulationConfig) -> Callable:
     """A jitted function training every occupant (vmapped) for one chunk of episodes."""
     home, training = config.home, config.training
     if training.random_start:
         home = dataclasses.replace(home, grid=dataclasses.replace(home.grid, random_reset=True))
+    if training.disturbance_rate > 0:  # the pushes act as an SHS's actions do
+        home = dataclasses.replace(home, shs_applied=True)
     env = make_home(home, training)
 
     def train_one(key, tables, params, first_episode):
@@ -111,12 +109,13 @@ def make_train_chunk(config: SimulationConfig) -> Callable:
             alpha, epsilon = schedule(training, episode)
             key_reset, key_steps = jax.random.split(key)
             local = params._replace(tables=tables)
-            _, state = env.reset(key_reset, local, 0, epsilon)
+            _, state = env.reset(key_reset, local, 0, epsilon, clothing=0)
 
             def run_step(carry, key_step):
                 state, tables = carry
+                key_step, push = _disturbance(key_step, training.disturbance_rate)
                 state, tables, record, experience = env.transition(
-                    key_step, state, SHS_NONE, params._replace(tables=tables), epsilon, alpha, True
+                    key_step, state, push, params._replace(tables=tables), epsilon, alpha, True
                 )
                 return (state, tables), (record, experience)
 
@@ -139,48 +138,67 @@ def make_train_chunk(config: SimulationConfig) -> Callable:
         return jax.lax.scan(run_episode, tables, (keys, episodes))
 
     def train_chunk(keys, tables, params, first_episode):
-        # Learners run one after another (lax.map), not vmapped: a vmapped scatter into a batch of
-        # Q-tables copies the whole batch at every update, which made 64 learners 5× slower than
-        # one; each learner's own tables are updated in place.
+        """keys (n, C); tables and params with leading axes (occupant, clothing level)."""
+
+        # Learners, one per occupant and clothing level, run one after another (lax.map), not
+        # vmapped: a vmapped scatter into a batch of Q-tables copies the whole batch at every
+        # update, which made 64 learners 5× slower than one; each learner's own tables are
+        # updated in place.
         def train_learner(inputs):
             key, tables, pmv, penalty = inputs
             new_tables, metrics = train_one(
                 key,
-                _single_occupant_tables(tables),
-                params._replace(pmv=pmv[None], penalty=penalty[None]),
+                jax.tree.map(lambda table: table[None, None], tables),
+                params._replace(pmv=pmv[None, None], penalty=penalty[None, None]),
                 first_episode,
             )
-            return jax.tree.map(lambda table: table[0], new_tables), metrics
+            return jax.tree.map(lambda table: table[0, 0], new_tables), metrics
 
-        return jax.lax.map(train_learner, (keys, tables, params.pmv, params.penalty))
+        lead = keys.shape
+        flat = jax.tree.map(
+            lambda a: a.reshape(-1, *a.shape[2:]), (keys, tables, params.pmv, params.penalty)
+        )
+        new_tables, metrics = jax.lax.map(train_learner, flat)
+        return jax.tree.map(lambda a: a.reshape(*lead, *a.shape[1:]), (new_tables, metrics))
 
     return jax.jit(train_chunk)
+
+
+def _disturbance(key, rate: float):
+    """``(key, shs_action)``: with probability ``rate`` a random TH push (incT, decT, incH or
+    decH) applied before the learner acts, as an SHS might; none at rate 0 (no key is split)."""
+    if rate == 0:
+        return key, SHS_NONE
+    key, key_push, key_button = jax.random.split(key, 3)
+    button = jax.random.randint(key_button, (), 0, 4)
+    return key, jnp.where(jax.random.uniform(key_push) < rate, button, SHS_NONE)
 
 
 def train_occupants(
     seed: int, config: SimulationConfig, progress: Callable[[int], None] | None = None
 ) -> TrainedOccupants:
-    """Train every occupant of ``config`` alone in the home (vmapped over occupants).
+    """Train every occupant of ``config`` alone in the home, one learner per clothing level.
 
     ``progress`` is called with the number of episodes finished after each compiled chunk.
     Episodes beyond the last whole chunk are run as one more chunk and their metrics cut off.
     """
     training = config.training
     params = home_params(config.occupants, config.home, training=training)
-    n = len(config.occupants)
+    lead = params.pmv.shape[:2]
     chunk = make_train_chunk(config)
     tables = params.tables
-    keys = jax.random.split(jax.random.key(seed), n)
+    keys = jax.random.split(jax.random.key(seed), lead[0] * lead[1]).reshape(lead)
+    split = jax.vmap(jax.vmap(lambda k: tuple(jax.random.split(k))))
     metrics, done = [], 0
     while done < training.episodes:
-        keys, chunk_keys = jax.vmap(lambda k: tuple(jax.random.split(k)))(keys)
+        keys, chunk_keys = split(keys)
         tables, chunk_metrics = chunk(chunk_keys, tables, params, done)
         metrics.append(chunk_metrics)
         done += training.chunk_episodes
         if progress is not None:
             progress(min(done, training.episodes))
     curves = jax.tree.map(
-        lambda *parts: jnp.concatenate(parts, axis=1)[:, : training.episodes], *metrics
+        lambda *parts: jnp.concatenate(parts, axis=-1)[..., : training.episodes], *metrics
     )
     return TrainedOccupants(config=config, seed=seed, tables=tables, training_metrics=curves)
 

@@ -37,11 +37,12 @@ N_TH_ACTIONS = 4
 
 
 class OccupantTables(NamedTuple):
-    """Q-tables of the occupants, each with a leading occupant axis of size n."""
+    """Q-tables of the occupants: leading axes occupant (n) and clothing level (C), one policy
+    per clothing level (a person dressed differently acts on a different comfort)."""
 
-    root: jax.Array  # (n, 41, 41, 41, 3): choose activity k given the progress of all three
-    activity: jax.Array  # (n, 3, 40, nT, nH, 3): continue, leave, setTH
-    setting: jax.Array  # (n, 3, nT, nH, 4): incT, decT, incH, decH
+    root: jax.Array  # (n, C, 41, 41, 41, 3): choose activity k given the progress of all three
+    activity: jax.Array  # (n, C, 3, 40, nT, nH, 3): continue, leave, setTH
+    setting: jax.Array  # (n, C, 3, nT, nH, 4): incT, decT, incH, decH
 
 
 class Experience(NamedTuple):
@@ -49,6 +50,7 @@ class Experience(NamedTuple):
 
     live: jax.Array  # bool, a real step (padding teaches nothing)
     occupant: jax.Array
+    clothing: jax.Array  # the episode's clothing level (index into the occupant's levels)
     activity: jax.Array
     progress: jax.Array  # t_k before the step
     temperature_index: jax.Array  # TH at which the occupant acted
@@ -67,8 +69,72 @@ class Experience(NamedTuple):
     root_update: jax.Array  # bool, the stint ended (or the episode did): update the root
 
 
-def initial_tables(n_occupants: int, home: HomeConfig, training: TrainingConfig) -> OccupantTables:
-    """Q-tables at the start of training.
+def comfort_distance(penalty: np.ndarray) -> np.ndarray:
+    """(…, nT, nH) grid (L1) distance from each point to the nearest point of the least comfort
+    penalty (the band, where the grid has points inside it); ``penalty`` (…, nT, nH)."""
+    penalty = np.asarray(penalty)
+    n_t, n_h = penalty.shape[-2:]
+    target = penalty == penalty.max(axis=(-2, -1), keepdims=True)
+    t, h = np.meshgrid(np.arange(n_t), np.arange(n_h), indexing="ij")
+    distance = np.abs(t[:, :, None, None] - t) + np.abs(h[:, :, None, None] - h)  # (nT,nH,nT,nH)
+    masked = np.where(target[..., None, None, :, :], distance, n_t + n_h)
+    return masked.min(axis=(-2, -1))
+
+
+def _remaining_value(rewards: np.ndarray, discount: float) -> np.ndarray:
+    """(…, 40): discounted sum of the rewards from each progress t to the end of the activity."""
+    value = np.zeros(rewards.shape[:-1] + (ACTIVITY_LENGTH + 1,), np.float32)
+    for t in range(ACTIVITY_LENGTH - 1, -1, -1):
+        value[..., t] = rewards[..., t] + discount * value[..., t + 1]
+    return value[..., :-1]
+
+
+def _felt_comfort_tables(training: TrainingConfig, pmv: np.ndarray, penalty: np.ndarray):
+    """Activity-level and TH-option start values of occupants who feel their own comfort.
+
+    ``pmv``, ``penalty`` (n, C, 3, nT, nH). ``continue`` starts from the value of staying at
+    this TH to the end of the activity, ``setTH`` from walking the grid distance d ≥ 1 to the
+    most comfortable TH and then doing the activity there, ``leave`` from −c_k(t); the option
+    from its own target (effort, PMV shaping, change of the activity value at t = 0) under
+    these values. Learning then corrects all of them.
+    """
+    rewards = activity_rewards()[:, None, None, :]  # (3, 1, 1, 40)
+    stay = _remaining_value(rewards + penalty[..., None], training.discount_activity)
+    best = _remaining_value(activity_rewards(), training.discount_activity)[:, None, None, :]
+    presses = np.maximum(comfort_distance(penalty), 1)[..., None]
+    gamma = training.discount_activity_setting
+    walk_cost = training.setting_effort * (
+        presses if gamma == 1 else (1 - gamma**presses) / (1 - gamma)
+    )
+    move = gamma**presses * best - walk_cost
+    leave = np.broadcast_to(-leave_costs()[:, None, None, :], stay.shape)
+    activity = np.stack([stay, leave, move], axis=-1)  # (n, C, 3, nT, nH, 40, 3)
+    activity = np.moveaxis(activity, -2, -4)  # (n, C, 3, 40, nT, nH, 3)
+    value = activity[:, :, :, 0].max(-1)  # (n, C, 3, nT, nH) at t = 0
+    n_t, n_h = value.shape[-2:]
+    t, h = np.meshgrid(np.arange(n_t), np.arange(n_h), indexing="ij")
+    moves = [(np.minimum(t + 1, n_t - 1), h), (np.maximum(t - 1, 0), h),
+             (t, np.minimum(h + 1, n_h - 1)), (t, np.maximum(h - 1, 0))]  # fmt: skip
+    setting = np.stack(
+        [
+            -training.setting_effort
+            + training.setting_shaping * (np.abs(pmv) - np.abs(pmv[..., nt, nh]))
+            + training.discount_setting * (value[..., nt, nh] - value)
+            for nt, nh in moves
+        ],
+        axis=-1,
+    )
+    return activity.astype(np.float32), setting.astype(np.float32)
+
+
+def initial_tables(
+    n_occupants: int,
+    home: HomeConfig,
+    training: TrainingConfig,
+    clothing_levels: int = 1,
+    comfort: tuple[np.ndarray, np.ndarray] | None = None,
+) -> OccupantTables:
+    """Q-tables at the start of training, leading axes (n_occupants, clothing_levels).
 
     [choice] With ``training.optimistic_start`` the activity level starts from an upper bound of
     its value: ``continue`` from the discounted sum of the activity's remaining rewards as if every
@@ -76,28 +142,36 @@ def initial_tables(n_occupants: int, home: HomeConfig, training: TrainingConfig)
     value −c_k(t). Unvisited comfortable TH then looks as good as it truly is, so ε-greedy finds it
     within the paper's 350 episodes; from zeros, reaching a TH six steps away by chance is too rare.
     Root and TH-option tables start at zero.
+
+    [choice] With ``training.felt_comfort_start`` (and ``comfort`` = (pmv, penalty), each
+    (n, C, 3, nT, nH)) the occupant starts knowing how comfortable each TH feels, as a person
+    does: see ``_felt_comfort_tables``. It then acts sensibly from TH it never met in training.
     """
     n_t, n_h = home.grid.n_temperatures, home.grid.n_humidities
+    lead = (n_occupants, clothing_levels)
     levels = ACTIVITY_LENGTH + 1
+    root = jnp.zeros((*lead, levels, levels, levels, N_ACTIVITIES))
+    if training.felt_comfort_start:
+        if comfort is None:
+            raise ValueError("training.felt_comfort_start needs the occupants' comfort tables")
+        activity, setting = _felt_comfort_tables(training, *comfort)
+        return OccupantTables(root, jnp.asarray(activity), jnp.asarray(setting))
     activity = np.zeros((N_ACTIVITIES, ACTIVITY_LENGTH, 3), np.float32)
     if training.optimistic_start:
-        rewards = activity_rewards()
-        bound = np.zeros((N_ACTIVITIES, ACTIVITY_LENGTH + 1), np.float32)
-        for t in range(ACTIVITY_LENGTH - 1, -1, -1):
-            bound[:, t] = rewards[:, t] + training.discount_activity * bound[:, t + 1]
-        activity[..., CONTINUE] = bound[:, :-1]
-        activity[..., SET_TH] = training.discount_activity_setting * bound[:, :-1] - (
+        bound = _remaining_value(activity_rewards(), training.discount_activity)
+        activity[..., CONTINUE] = bound
+        activity[..., SET_TH] = training.discount_activity_setting * bound - (
             training.setting_effort
         )
         activity[..., LEAVE] = -leave_costs()
     activity = np.broadcast_to(
-        activity[None, :, :, None, None, :],
-        (n_occupants, N_ACTIVITIES, ACTIVITY_LENGTH, n_t, n_h, 3),
+        activity[None, None, :, :, None, None, :],
+        (*lead, N_ACTIVITIES, ACTIVITY_LENGTH, n_t, n_h, 3),
     )
     return OccupantTables(
-        root=jnp.zeros((n_occupants, levels, levels, levels, N_ACTIVITIES)),
+        root=root,
         activity=jnp.asarray(activity),
-        setting=jnp.zeros((n_occupants, N_ACTIVITIES, n_t, n_h, N_TH_ACTIONS)),
+        setting=jnp.zeros((*lead, N_ACTIVITIES, n_t, n_h, N_TH_ACTIONS)),
     )
 
 
@@ -126,20 +200,20 @@ def _q_update(table, index, target, alpha):
 def learn(training: TrainingConfig, tables: OccupantTables, e: Experience, pmv, alpha):
     """Q-learning updates of all three levels from one step's experience."""
     alpha = jnp.where(e.live, alpha, 0.0)  # padding steps change nothing
-    i, k, t = e.occupant, e.activity, e.progress
-    here = (i, k, t, e.temperature_index, e.humidity_index)
+    i, k, t = (e.occupant, e.clothing), e.activity, e.progress
+    here = (*i, k, t, e.temperature_index, e.humidity_index)
     setting = e.choice == SET_TH
     # Activity level: continue bootstraps from t + 1, setTH from the same t at the new TH.
     next_value = tables.activity[
-        i, k, e.next_progress, e.next_temperature_index, e.next_humidity_index
+        *i, k, e.next_progress, e.next_temperature_index, e.next_humidity_index
     ].max()
     discount = jnp.where(setting, training.discount_activity_setting, training.discount_activity)
     activity_target = e.reward + discount * jnp.where(e.activity_over, 0.0, next_value)
     activity_table = _q_update(tables.activity, (*here, e.choice), activity_target, alpha)
     # TH option: its cost (optionally shaped by the PMV improvement) plus the change of the
     # activity level's value it brings about (its own state has no t).
-    pmv_gain = jnp.abs(pmv[i, k, e.temperature_index, e.humidity_index]) - jnp.abs(
-        pmv[i, k, e.next_temperature_index, e.next_humidity_index]
+    pmv_gain = jnp.abs(pmv[*i, k, e.temperature_index, e.humidity_index]) - jnp.abs(
+        pmv[*i, k, e.next_temperature_index, e.next_humidity_index]
     )
     current_value = tables.activity[here].max()
     setting_target = (
@@ -149,7 +223,7 @@ def learn(training: TrainingConfig, tables: OccupantTables, e: Experience, pmv, 
     )
     setting_table = _q_update(
         tables.setting,
-        (i, k, e.temperature_index, e.humidity_index, e.th_action),
+        (*i, k, e.temperature_index, e.humidity_index, e.th_action),
         setting_target,
         jnp.where(setting, alpha, 0.0),
     )
@@ -157,14 +231,14 @@ def learn(training: TrainingConfig, tables: OccupantTables, e: Experience, pmv, 
     # discounted value of the best unfinished activity from the new progress.
     progress = e.root_progress
     unfinished = progress < ACTIVITY_LENGTH
-    root_next = tables.root[i, progress[0], progress[1], progress[2]]
+    root_next = tables.root[*i, progress[0], progress[1], progress[2]]
     root_next_value = jnp.where(
         unfinished.any(), jnp.where(unfinished, root_next, -jnp.inf).max(), 0.0
     )
     start = e.stint_start
     root_table = _q_update(
         tables.root,
-        (i, start[0], start[1], start[2], k),
+        (*i, start[0], start[1], start[2], k),
         e.stint_return + e.stint_discount * root_next_value,
         jnp.where(e.root_update, alpha, 0.0),
     )

@@ -1,0 +1,215 @@
+"""Are the trained occupants like people? Reward, recovery from any TH, day-to-day spread.
+
+``check_occupants`` measures, per occupant of a trained set, without an SHS:
+
+- the episode reward and TH-setting steps over frozen episodes from the reset point;
+- the **recovery rate**: the share of start states (clothing level, activity k, T, H) from which
+  the frozen occupant, put into activity k at progress 0 at that TH, makes its first
+  ``continue``/``leave`` of k inside its comfort target after at most (grid distance to the
+  target + 2) TH presses, and then completes k within the episode. The target is the band
+  |PMV| ≤ d, or where no grid point is inside it, the grid points of the least comfort penalty;
+- the **settled TH spread**: per activity, the sd across episodes of each episode's mean TH at
+  its valid steps (0 for a clock; the day-to-day variability shows here);
+- the preferred temperature per activity and whether it is **ordered by metabolic rate**
+  (an activity of lower met is settled no cooler than one of higher met).
+
+``policy_map`` gives what the frozen occupant does on entering each activity at each T, H.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bayes_home.config import ACTIVITY_LENGTH, N_ACTIVITIES, HomeConfig
+from bayes_home.home import SHS_NONE, HomeParams, make_home
+from bayes_home.occupants import TrainedOccupants, episode_metrics, make_batched_rollout
+from bayes_home.policy import SET_TH
+
+__all__ = [
+    "OccupantCheck",
+    "check_occupants",
+    "comfort_targets",
+    "policy_map",
+    "recovery",
+    "settled_spread",
+]
+
+REWARD_TARGET = 280.0  # the reliability target: a trained occupant's mean reward without an SHS
+SLACK_PRESSES = 2  # presses beyond the grid distance a recovering occupant may spend
+
+
+class OccupantCheck(NamedTuple):
+    """The measures of one trained occupant (see the module's docstring)."""
+
+    mean_reward: float
+    min_reward: float
+    mean_th_steps: float
+    recovery_rate: float
+    preferred_temperature: tuple[float, ...]  # °C per activity, mean over episodes
+    temperature_spread: tuple[float, ...]  # °C per activity, sd of episode means
+    humidity_spread: tuple[float, ...]  # %RH per activity
+    ordered_by_met: bool
+
+
+def comfort_targets(params: HomeParams) -> jax.Array:
+    """(n, C, 3, nT, nH) bool: the grid points of the least comfort penalty (the band if any)."""
+    best = params.penalty.max(axis=(-2, -1), keepdims=True)
+    return params.penalty == best
+
+
+def _grid_distance(target: jax.Array) -> jax.Array:
+    """(…, nT, nH) grid (L1) distance from every point to the nearest target point."""
+    n_t, n_h = target.shape[-2:]
+    t, h = jnp.meshgrid(jnp.arange(n_t), jnp.arange(n_h), indexing="ij")
+    distance = jnp.abs(t[:, :, None, None] - t) + jnp.abs(h[:, :, None, None] - h)
+    masked = jnp.where(target[..., None, None, :, :], distance, n_t + n_h)
+    return masked.min(axis=(-2, -1))
+
+
+@functools.cache
+def _recovery_runner(home: HomeConfig):
+    """jit: recovered (n, C, 3, nT, nH) bool of every start state of every occupant."""
+    env = make_home(home)
+
+    def from_start(key, params, occupant, clothing, activity, t_index, h_index, targets):
+        _, state = env.reset(key, params, occupant, clothing=clothing)
+        state = state._replace(
+            activity=activity, temperature_index=t_index, humidity_index=h_index
+        )
+
+        def run_step(state, key_step):
+            _, state, _, _, record = env.step(key_step, state, SHS_NONE, params)
+            return state, record
+
+        final, records = jax.lax.scan(
+            run_step, state, jax.random.split(key, home.max_steps)
+        )
+        in_activity = records.active & (records.activity == activity)
+        settled = in_activity & records.valid
+        first = jnp.argmax(settled)
+        presses = (records.active & ~records.valid & (jnp.arange(home.max_steps) < first)).sum()
+        target = targets[occupant, clothing, activity]
+        arrived = target[records.temperature_index[first], records.humidity_index[first]]
+        allowed = _grid_distance(target)[t_index, h_index] + SLACK_PRESSES
+        completed = final.progress[activity] >= ACTIVITY_LENGTH
+        return settled.any() & arrived & (presses <= allowed) & completed
+
+    def run(key, params):
+        n, n_levels, _, n_t, n_h = params.pmv.shape
+        targets = comfort_targets(params)
+        grids = jnp.meshgrid(
+            jnp.arange(n), jnp.arange(n_levels), jnp.arange(N_ACTIVITIES),
+            jnp.arange(n_t), jnp.arange(n_h), indexing="ij",
+        )  # fmt: skip
+        starts = [g.ravel() for g in grids]
+        keys = jax.random.split(key, starts[0].size)
+        recovered = jax.vmap(from_start, (0, None, 0, 0, 0, 0, 0, None))(
+            keys, params, *starts, targets
+        )
+        return recovered.reshape(n, n_levels, N_ACTIVITIES, n_t, n_h)
+
+    return jax.jit(run)
+
+
+def recovery(trained: TrainedOccupants, seed: int = 0) -> np.ndarray:
+    """(n, C, 3, nT, nH) bool: which start states each frozen occupant recovers from."""
+    run = _recovery_runner(trained.config.home)
+    return np.asarray(run(jax.random.key(seed), trained.params()))
+
+
+def settled_spread(records, n_activities: int = N_ACTIVITIES):
+    """Per activity (episode axis first, step axis last): the mean over episodes and the sd
+    across episodes of each episode's mean temperature and humidity at its valid steps.
+
+    Returns ``(mean_t, sd_t, sd_h)``, each (n_activities,); NaN for an activity never settled.
+    """
+    valid = np.asarray(records.valid)
+    activity = np.asarray(records.activity)
+    values = {"t": np.asarray(records.temperature), "h": np.asarray(records.humidity)}
+    out = {"mean_t": [], "sd_t": [], "sd_h": []}
+    for k in range(n_activities):
+        mask = valid & (activity == k)
+        seen = mask.any(-1)
+        means = {
+            name: (np.where(mask, v, 0).sum(-1)[seen] / mask.sum(-1)[seen])
+            for name, v in values.items()
+        }
+        empty = not seen.any()
+        out["mean_t"].append(np.nan if empty else float(means["t"].mean()))
+        out["sd_t"].append(np.nan if empty else float(means["t"].std()))
+        out["sd_h"].append(np.nan if empty else float(means["h"].std()))
+    return tuple(tuple(out[name]) for name in ("mean_t", "sd_t", "sd_h"))
+
+
+def ordered_by_met(met, preferred) -> bool:
+    """An activity of lower metabolic rate is settled no cooler than one of higher rate."""
+    return all(
+        preferred[j] >= preferred[k] - 1e-9
+        for j in range(len(met))
+        for k in range(len(met))
+        if met[j] < met[k] and np.isfinite(preferred[j]) and np.isfinite(preferred[k])
+    )
+
+
+def check_occupants(trained: TrainedOccupants, episodes: int, seed: int) -> list[OccupantCheck]:
+    """The measures of every occupant of ``trained`` from ``episodes`` frozen episodes each."""
+    if episodes < 1:
+        raise ValueError(f"episodes = {episodes} is not allowed: a whole number ≥ 1")
+    config, params = trained.config, trained.params()
+    n = len(config.occupants)
+    rollout = make_batched_rollout(config.home, config.training)
+    keys = jax.random.split(jax.random.key(seed), n * episodes)
+    occupants = jnp.repeat(jnp.arange(n), episodes)
+    records = jax.tree.map(
+        lambda a: np.asarray(a).reshape(n, episodes, *a.shape[1:]),
+        rollout(keys, params, occupants),
+    )
+    metrics = episode_metrics(records)
+    recovered = recovery(trained, seed)
+    checks = []
+    for i, spec in enumerate(config.occupants):
+        one = jax.tree.map(lambda a, i=i: a[i], records)
+        mean_t, sd_t, sd_h = settled_spread(one)
+        reward = np.asarray(metrics.reward[i])
+        checks.append(
+            OccupantCheck(
+                mean_reward=float(reward.mean()),
+                min_reward=float(reward.min()),
+                mean_th_steps=float(np.asarray(metrics.th_steps[i]).mean()),
+                recovery_rate=float(recovered[i].mean()),
+                preferred_temperature=mean_t,
+                temperature_spread=sd_t,
+                humidity_spread=sd_h,
+                ordered_by_met=ordered_by_met(spec.met, mean_t),
+            )
+        )
+    return checks
+
+
+def policy_map(trained: TrainedOccupants, clothing: int | None = None) -> np.ndarray:
+    """(n, 3, nT, nH) int: the occupant's primitive on entering activity k (progress 0) at each
+    T, H: 0 continue, 1 leave, 2–5 incT, decT, incH, decH (``OCCUPANT_ACTIONS``), greedy.
+    ``clothing`` is a level index (default: the middle level)."""
+    tables = trained.tables
+    n_levels = tables.activity.shape[1]
+    level = n_levels // 2 if clothing is None else clothing
+    if not 0 <= level < n_levels:
+        raise ValueError(f"clothing = {clothing} is not allowed: a level 0 … {n_levels - 1}")
+    choice = np.asarray(tables.activity[:, level, :, 0]).argmax(-1)  # (n, 3, nT, nH)
+    setting = np.asarray(tables.setting[:, level])  # (n, 3, nT, nH, 4)
+    n_t, n_h = setting.shape[2:4]
+    movable = np.stack(
+        np.broadcast_arrays(
+            (np.arange(n_t) < n_t - 1)[:, None], (np.arange(n_t) > 0)[:, None],
+            (np.arange(n_h) < n_h - 1)[None, :], (np.arange(n_h) > 0)[None, :],
+        ),
+        axis=-1,
+    )  # fmt: skip
+    skip = trained.config.home.skip_clamped_buttons != "never"
+    button = np.where(movable | (not skip), setting, -np.inf).argmax(-1)
+    return np.where(choice == SET_TH, 2 + button, choice)
