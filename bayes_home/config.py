@@ -186,8 +186,8 @@ class OccupantSpec:
             reject(owner, "clothing", self.clothing, "a non-negative insulation in clo")
         check_iso_range(owner, "clothing", self.clothing, "clo")
         if not 0 <= self.clothing_spread <= CLOTHING_SPREAD_MAX:
-            reject(owner, "clothing_spread", self.clothing_spread,
-                   f"0 … {CLOTHING_SPREAD_MAX:g} clo (0 = the same clothing every day)")  # fmt: skip
+            allowed = f"0 … {CLOTHING_SPREAD_MAX:g} clo (0 = the same clothing every day)"
+            reject(owner, "clothing_spread", self.clothing_spread, allowed)
         if not 0 < self.band <= BAND_MAX:
             reject(owner, "band", self.band,
                    f"a positive PMV half-width ≤ {BAND_MAX:g} such as 0.25 or 0.5 "

@@ -78,17 +78,13 @@ def _recovery_runner(home: HomeConfig):
 
     def from_start(key, params, occupant, clothing, activity, t_index, h_index, targets):
         _, state = env.reset(key, params, occupant, clothing=clothing)
-        state = state._replace(
-            activity=activity, temperature_index=t_index, humidity_index=h_index
-        )
+        state = state._replace(activity=activity, temperature_index=t_index, humidity_index=h_index)
 
         def run_step(state, key_step):
             _, state, _, _, record = env.step(key_step, state, SHS_NONE, params)
             return state, record
 
-        final, records = jax.lax.scan(
-            run_step, state, jax.random.split(key, home.max_steps)
-        )
+        final, records = jax.lax.scan(run_step, state, jax.random.split(key, home.max_steps))
         in_activity = records.active & (records.activity == activity)
         settled = in_activity & records.valid
         first = jnp.argmax(settled)
