@@ -15,6 +15,7 @@ from bayes_home.config import (
     SimulationConfig,
     TrainingConfig,
     load_config,
+    paper_occupant_model,
 )
 
 DESCRIPTION = """\
@@ -30,6 +31,7 @@ c 1.15/1.22/1.35, d 1.15/1.25/1.40, e 1.05/1.30/1.45). Define your own in a TOML
     name = "guest"
     met = [1.1, 1.3, 1.5]
     clothing = 0.7
+    clothing_spread = 0.1   # clo drawn per episode from 0.6, 0.7, 0.8 (0: the same every day)
     band = 0.5
 
     [training]
@@ -91,6 +93,12 @@ def add_parser(subparsers) -> None:
         help="load trained occupants from FILE if it holds this configuration; "
         "otherwise train them and save them there",
     )
+    parser.add_argument(
+        "--paper-occupants",
+        action="store_true",
+        help="the paper's occupant model: the same clothing every day, trained from the reset "
+        "point only (a frozen occupant then repeats one path and is lost off it)",
+    )
     parser.add_argument("--log", type=Path, metavar="FILE.csv", help="write the step log as CSV")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON only")
     parser.add_argument(
@@ -100,7 +108,8 @@ def add_parser(subparsers) -> None:
 
 
 def resolve_config(args: argparse.Namespace) -> SimulationConfig:
-    """The simulation config from --config, --occupants, --band and --training-episodes."""
+    """The simulation config from --config, --occupants, --band, --training-episodes and
+    --paper-occupants."""
     config = load_config(args.config) if args.config else SimulationConfig()
     defined = {spec.name: spec for spec in config.occupants} if args.config else {}
     names = args.occupants or (list(defined) if defined else ["a", "b"])
@@ -118,7 +127,8 @@ def resolve_config(args: argparse.Namespace) -> SimulationConfig:
     training = config.training
     if args.training_episodes is not None:
         training = dataclasses.replace(training, episodes=args.training_episodes)
-    return dataclasses.replace(config, occupants=tuple(occupants), training=training)
+    config = dataclasses.replace(config, occupants=tuple(occupants), training=training)
+    return paper_occupant_model(config) if getattr(args, "paper_occupants", False) else config
 
 
 def _check_arguments(args: argparse.Namespace) -> None:
