@@ -121,6 +121,7 @@ class StepRecord(NamedTuple):
 
     active: jax.Array  # bool, a real step (False for padding after the episode ended)
     occupant: jax.Array  # int32, true occupant index
+    clothing: jax.Array  # int32, the occupant's clothing level this episode (ground truth too)
     activity: jax.Array  # int32
     temperature: jax.Array  # float32 °C at which the occupant acted (after the SHS action)
     humidity: jax.Array  # float32 %RH
@@ -347,6 +348,7 @@ def _record(home: HomeConfig, state: HomeState, e: Experience, shs_action, primi
     return StepRecord(
         active=~state.done,
         occupant=e.occupant,
+        clothing=e.clothing,
         activity=e.activity,
         temperature=jnp.asarray(home.grid.temperatures, jnp.float32)[e.temperature_index],
         humidity=jnp.asarray(home.grid.humidities, jnp.float32)[e.humidity_index],

@@ -93,6 +93,7 @@ class EpisodeLog(NamedTuple):
 
     phase: jax.Array  # int32, 0 = training, 1 = test
     occupant: jax.Array  # int32, true occupant index
+    clothing: jax.Array  # int32, the occupant's clothing level (ground truth, for the oracle)
     identified: jax.Array  # int32, entry with the highest final belief; −1 if declared new
     updated_entry: jax.Array  # int32, entry updated or created at the end of the episode
     declared_new: jax.Array  # bool
@@ -305,6 +306,7 @@ def _end_episode(config: PoshsConfig, key, pool: PoolState, episode: PoshsEpisod
     log = EpisodeLog(
         phase=played.phase,
         occupant=played.occupant,
+        clothing=record.clothing[0],
         identified=identified.astype(jnp.int32),
         updated_entry=entry,
         declared_new=verdict.declared_new,

@@ -1,10 +1,12 @@
 """The ceiling: a Bayes-optimal identifier that knows every occupant's true TH distributions.
 
 Per seed, each true occupant's preferences are estimated from many of its own frozen episodes
-(all valid observations of its test episodes, per activity: mean and sd raised to the filter's
-floor), and each episode is identified by the argmax of the exact posterior under those
-preferences (the plug-in filter of ``inference.filter``, uniform prior). No pool, no mapping and
-no "new" answer: its errors come only from the occupants' overlap.
+(all valid observations of its test episodes, per activity and per clothing level when the
+occupants dress differently from day to day: mean and sd raised to the filter's floor), and each
+episode is identified by the argmax of the exact posterior under those preferences (the plug-in
+filter of ``inference.filter``, uniform prior; an occupant's posterior sums over its clothing
+levels). No pool, no mapping and no "new" answer: its errors come only from the occupants'
+overlap.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+from scipy.special import logsumexp
 
 from inference.estimators import moments_from_observations, moments_to_preferences
 from inference.filter import FilterConfig, filter_episode, filter_params
@@ -70,13 +73,25 @@ def _posterior(params, episodes: EpisodeBatch, config: FilterConfig):
 
 
 def oracle_identify(
-    preferences: Preferences, episodes: EpisodeBatch, config: FilterConfig | None = None
+    preferences: Preferences,
+    episodes: EpisodeBatch,
+    config: FilterConfig | None = None,
+    levels_per_occupant: int = 1,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Identify each episode by the exact posterior under ``preferences`` (plug-in likelihood).
 
-    Returns the identified occupant (n_episodes,) and the belief after every step
-    (n_episodes, n_steps, n_occupants).
+    With ``levels_per_occupant`` = C > 1, ``preferences`` has one row per occupant and clothing
+    level (occupant i, level c at row i·C + c): an occupant's episode is a mixture over its
+    levels, all equally likely a priori, so its posterior is the sum of its levels' posteriors.
+    Returns the identified occupant (n_episodes,) and the belief in each occupant after every
+    step (n_episodes, n_steps, n_occupants).
     """
     config = dataclasses.replace(config or FilterConfig(), likelihood="plugin")
     log_belief, beliefs = _posterior(filter_params(preferences, config), episodes, config)
-    return np.asarray(log_belief).argmax(axis=1), np.asarray(beliefs)
+    log_belief, beliefs = np.asarray(log_belief), np.asarray(beliefs)
+    if levels_per_occupant > 1:
+        log_belief = logsumexp(
+            log_belief.reshape(*log_belief.shape[:-1], -1, levels_per_occupant), -1
+        )
+        beliefs = beliefs.reshape(*beliefs.shape[:-1], -1, levels_per_occupant).sum(-1)
+    return log_belief.argmax(axis=1), beliefs

@@ -97,8 +97,9 @@ def _new_occupant_scores(pool, poshs: PoshsConfig, episodes, occupant, entry_to_
     return jax.vmap(one)(episodes, occupant)
 
 
-def _oracle(log, test: np.ndarray, n_occupants: int, poshs: PoshsConfig):
-    """The oracle's predictions and mean belief in the true occupant on one seed's test."""
+def _oracle(log, test: np.ndarray, n_occupants: int, n_levels: int, poshs: PoshsConfig):
+    """The oracle's predictions and mean belief in the true occupant on one seed's test: it
+    knows each occupant's TH distribution under each of its ``n_levels`` clothing levels."""
     true_test = log.occupant[test]
     episodes = EpisodeBatch(
         activity=log.activity[test],
@@ -106,18 +107,25 @@ def _oracle(log, test: np.ndarray, n_occupants: int, poshs: PoshsConfig):
         humidity=log.humidity[test],
         mask=log.valid[test],
     )
-    preferences = oracle_preferences(episodes, true_test, n_occupants, config=poshs.filter)
-    predicted, beliefs = oracle_identify(preferences, episodes, poshs.filter)
+    personas = true_test * n_levels + log.clothing[test]
+    preferences = oracle_preferences(
+        episodes, personas, n_occupants * n_levels, config=poshs.filter
+    )
+    predicted, beliefs = oracle_identify(preferences, episodes, poshs.filter, n_levels)
     belief_true = np.take_along_axis(beliefs, true_test[:, None, None], axis=-1)[..., 0]
     return predicted, belief_true.mean(0), episodes
 
 
-def _score_seed(log, pool, mapping, n_occupants: int, poshs: PoshsConfig) -> dict[str, Any]:
+def _score_seed(
+    log, pool, mapping, n_occupants: int, n_levels: int, poshs: PoshsConfig
+) -> dict[str, Any]:
     """Belief curve, oracle and ROC scores of one seed's run (``log``: NumPy arrays)."""
     test = log.phase == 1
     true_test = log.occupant[test]
     belief_true = (log.belief[test] * (mapping[None, :] == true_test[:, None])[:, None, :]).sum(-1)
-    oracle_predicted, oracle_belief_true, episodes = _oracle(log, test, n_occupants, poshs)
+    oracle_predicted, oracle_belief_true, episodes = _oracle(
+        log, test, n_occupants, n_levels, poshs
+    )
     capacity = pool.active.shape[0]
     owners = map_entries_to_occupants(log.updated_entry, log.occupant, capacity, n_occupants)
     jsd_new, bayes_new = _new_occupant_scores(
@@ -153,6 +161,7 @@ def run_poshs_cell(
             jax.tree.map(lambda a, s=s: a[s], result.state),
             identification["entry_to_occupant"][s],
             n,
+            occupants[0].config.clothing_levels,
             poshs,
         )
         for s in range(len(occupants))
