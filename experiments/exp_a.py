@@ -32,6 +32,7 @@ from experiments.settings import (
     check_occupant_counts,
     check_threshold,
     experiment_poshs_config,
+    occupant_model_summary,
     read_experiment_toml,
     restricted_counts,
 )
@@ -43,6 +44,7 @@ __all__ = [
     "Cell",
     "ExpAConfig",
     "Variant",
+    "cell_summaries",
     "exp_a_summary",
     "experiment_a",
     "load_exp_a_config",
@@ -98,6 +100,8 @@ class ExpAConfig:
     letters: tuple[str, ...] = ("a", "b", "c", "d", "e")  # SPEC §3: N occupants = first N rows
     home: HomeConfig = field(default_factory=HomeConfig)
     occupant_training: TrainingConfig = field(default_factory=TrainingConfig)  # 350 episodes
+    occupant_model: str = "default"  # or "paper" (experiments.settings)
+    clothing_spread: float | None = None  # clo; None = the occupant model's own
     # tau/representation set per cell; the humidity sd floor is half a grid step (exp_a.toml)
     poshs: PoshsConfig = field(default_factory=experiment_poshs_config)
     variants: tuple[Variant, ...] = (
@@ -189,7 +193,8 @@ class Cell(NamedTuple):
 
 def load_exp_a_config(path: str | Path = DEFAULT_CONFIG) -> ExpAConfig:
     """Read an ``ExpAConfig`` from TOML: top-level settings, ``[home]`` (with ``[home.grid]``),
-    ``[occupant_training]``, ``[poshs]`` (with ``[poshs.filter]``) and ``[[variants]]``."""
+    ``[occupant_training]``, ``[poshs]`` (with ``[poshs.filter]``) and ``[[variants]]``; the
+    occupant model is the top-level ``occupant_model`` and ``clothing_spread``."""
     table, settings = read_experiment_toml(path)
     variants = [config_from_table(Variant, v, "variants") for v in table.pop("variants", [])]
     if variants:
@@ -200,8 +205,9 @@ def load_exp_a_config(path: str | Path = DEFAULT_CONFIG) -> ExpAConfig:
 # -- summary ---------------------------------------------------------------------------------
 
 
-def _cell_summaries(cell: Cell, result: PoshsUnitResult, letters: Sequence[str]):
-    """(POSHS cell, oracle cell) of one finished unit."""
+def cell_summaries(result: PoshsUnitResult, letters: Sequence[str]):
+    """(POSHS cell, oracle cell) of one finished unit of ``letters``: identification scores
+    (``experiments.scores``) and the belief in the true occupant, as intervals over seeds."""
     poshs = shs_identification_cell(result, letters) | {
         "belief_in_true_occupant": curve_summary(result.belief_true),
     }
@@ -215,12 +221,13 @@ def _cell_summaries(cell: Cell, result: PoshsUnitResult, letters: Sequence[str])
 def exp_a_summary(config: ExpAConfig, results: Mapping[str, PoshsUnitResult]) -> dict[str, Any]:
     """Experiment A's ``summary.json`` from the finished units (missing units are left out)."""
     summary: dict[str, Any] = {"interval": INTERVAL_TEXT, "seeds": config.seed_list}
+    summary["occupant_model"] = occupant_model_summary(config)
     for cell in config.cells():
         result = results.get(cell.name)
         if result is None:
             continue
         letters = config.letters[: cell.n_occupants]
-        poshs, oracle = _cell_summaries(cell, result, letters)
+        poshs, oracle = cell_summaries(result, letters)
         summary.setdefault(cell.variant.name, {})[str(cell.n_occupants)] = poshs
         summary.setdefault(cell.variant.oracle_name, {})[str(cell.n_occupants)] = oracle
     summary["paper"] = {

@@ -43,6 +43,7 @@ from experiments.settings import (
     check_occupant_counts,
     check_threshold,
     experiment_poshs_config,
+    occupant_model_summary,
     read_experiment_toml,
     restricted_counts,
 )
@@ -84,6 +85,8 @@ class NeuralExperimentConfig:
     workers: int = 2  # units run at once (threads); the machine's cores
     home: HomeConfig = field(default_factory=HomeConfig)
     occupant_training: TrainingConfig = field(default_factory=TrainingConfig)
+    occupant_model: str = "default"  # or "paper" (experiments.settings)
+    clothing_spread: float | None = None  # clo; None = the occupant model's own
     neural: NeuralShsConfig = field(default_factory=NeuralShsConfig)
     poshs: PoshsConfig = field(default_factory=experiment_poshs_config)
 
@@ -245,7 +248,10 @@ def neural_experiment(config: NeuralExperimentConfig) -> Experiment:
     return Experiment(
         folder=config.folder,
         units=units(config),
-        summary=lambda results: outputs.neural_experiment_summary(config, results),
+        summary=lambda results: {
+            **outputs.neural_experiment_summary(config, results),
+            "occupant_model": occupant_model_summary(config),
+        },
         tables=lambda summary: outputs.tables(config, summary),
         figures=lambda summary, results, folder: outputs.write_figures(
             config, summary, results, folder

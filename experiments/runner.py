@@ -5,11 +5,14 @@ every setting its results depend on, and how to run it on all seeds at once) and
 summary, tables, figures and printed table are made from the finished units: an
 ``Experiment``. ``run_experiment`` does the rest, the same way for Experiments A, B and C:
 
-- **Occupants** are trained once per (comfort band, seed), as many as the largest pending cell
-  of that band needs, and kept in ``OUT/occupants/``: ``reproduce all`` trains them once for the
-  three experiments, and a cached file is used only if it was trained with exactly the
-  requested configuration. A cell with N occupants gets the first N of them (each occupant
-  learns alone from its own key, so these are exactly the N trained on their own).
+- **Occupants** are trained once per (comfort band, occupant model, seed), as many as the
+  largest pending cell of that band and model needs, and kept in ``OUT/occupants/``:
+  ``reproduce all`` trains them once for the three experiments, and a cached file is used only
+  if it was trained with exactly the requested configuration (its name tells the band, N, the
+  seed and, unless they are the defaults, the occupant model and clothing spread). A cell with N
+  occupants gets the first N of them (each occupant learns alone from its own key, so these are
+  exactly the N trained on their own). A unit may bring its own settings for its occupants
+  (``Unit.settings``, e.g. another clothing spread); the experiment's settings serve the others.
 - **Units** are saved atomically to ``OUT/<experiment>/units/<name>.npz`` with their record
   and the code version that made them (``experiments.unit_files``: git revision, dirty flag, a
   digest of the uncommitted changes) as they finish. ``resume`` reuses a saved unit whose record
@@ -40,7 +43,7 @@ from typing import Any, NamedTuple, Protocol
 import jax
 import jax.numpy as jnp
 
-from bayes_home.config import HomeConfig, OccupantSpec, SimulationConfig, TrainingConfig
+from bayes_home.config import HomeConfig, TrainingConfig
 from bayes_home.occupants import (
     TrainedOccupants,
     load_occupants,
@@ -49,6 +52,11 @@ from bayes_home.occupants import (
 )
 from bayes_home.provenance import run_metadata, write_run_metadata
 from experiments.seeds import stream_keys, stream_seed
+from experiments.settings import (
+    occupant_clothing_spread,
+    occupant_model_record,
+    occupant_simulation,
+)
 from experiments.unit_files import code_version, load_unit, read_unit, save_unit
 from inference.files import atomic_write, check_output_folder
 
@@ -63,6 +71,7 @@ __all__ = [
     "csv_bytes",
     "first_occupants",
     "load_unit",
+    "occupant_cache_name",
     "run_experiment",
     "run_shs_on_seeds",
     "run_units",
@@ -83,6 +92,8 @@ class ExperimentSettings(Protocol):
     letters: tuple[str, ...]
     home: HomeConfig
     occupant_training: TrainingConfig
+    occupant_model: str  # experiments.settings.OCCUPANT_MODELS
+    clothing_spread: float | None  # clo; None = the occupant model's own
 
     @property
     def seed_list(self) -> list[int]: ...
@@ -95,7 +106,9 @@ class Unit:
     ``run(occupants)`` gets one ``TrainedOccupants`` of exactly ``n_occupants`` per seed (comfort
     band ``band``) and returns a NamedTuple of arrays (leading axis: seed) of type
     ``result_type``. ``record`` holds every setting the result depends on: a saved unit is
-    reused only if its record is equal.
+    reused only if its record is equal. ``settings``, when given, are those its occupants are
+    trained with (home, letters, occupant model and training; the experiment's seeds), else the
+    experiment's.
     """
 
     name: str
@@ -104,6 +117,7 @@ class Unit:
     record: Mapping[str, Any]
     result_type: type
     run: Callable[[Sequence[TrainedOccupants]], Any]
+    settings: ExperimentSettings | None = None
 
 
 class Experiment(NamedTuple):
@@ -116,21 +130,30 @@ class Experiment(NamedTuple):
     # (summary, finished units, folder) → the figure files written
     figures: Callable[[dict[str, Any], Mapping[str, Any], Path], list[Path]]
     text: Callable[[dict[str, Any]], str]  # summary → the table printed at the end
+    config: Any = None  # the dataclass run.json records as the resolved config (default: settings)
 
 
 # -- occupants -------------------------------------------------------------------------------
 
 
+def occupant_cache_name(settings: ExperimentSettings, band: float, n: int, seed: int) -> str:
+    """The occupant cache's file of ``n`` occupants: ``d0.25_n5_seed0.npz`` for the default
+    occupant model, ``paper_clo0_d0.25_n5_seed0.npz`` or ``default_clo0.2_…`` for another model or
+    clothing spread. Two settings of one name only overwrite each other's file: a cached file is
+    used only if its stored configuration is the one requested."""
+    model = occupant_model_record(settings)
+    tag = "" if not model else f"{model['occupant_model']}_clo{model['clothing_spread']:g}_"
+    return f"{tag}d{band:.2f}_n{n}_seed{seed}.npz"
+
+
 def trained_occupants(
     settings: ExperimentSettings, band: float, seed: int, n: int, cache: Path | None = None
 ) -> TrainedOccupants:
-    """The first ``n`` occupants of ``settings.letters`` in comfort band ``band``, trained alone
-    from ``seed``'s occupant stream; read from / written to ``cache`` when given."""
-    specs = tuple(OccupantSpec.paper(letter, band=band) for letter in settings.letters[:n])
-    simulation = SimulationConfig(
-        home=settings.home, occupants=specs, training=settings.occupant_training
-    )
-    path = None if cache is None else cache / f"d{band:.2f}_n{n}_seed{seed}.npz"
+    """The first ``n`` occupants of ``settings.letters`` in comfort band ``band`` with the
+    settings' occupant model (``experiments.settings.occupant_simulation``), trained alone from
+    ``seed``'s occupant stream; read from / written to ``cache`` when given."""
+    simulation = occupant_simulation(settings, band, settings.letters[:n])
+    path = None if cache is None else cache / occupant_cache_name(settings, band, n, seed)
     if path is not None and path.exists():
         stored = load_occupants(path)
         if stored.config == simulation and stored.seed == seed:
@@ -186,13 +209,17 @@ def unit_record(
     settings: ExperimentSettings, band: float, n_occupants: int, **own: Any
 ) -> dict[str, Any]:
     """A unit's record: what every unit depends on (its occupants, seeds, home, the occupants'
-    training) and ``own``, the settings of its controller and protocol."""
+    training as trained, their model and clothing spread unless the defaults:
+    ``experiments.settings.occupant_model_record``) and ``own``, the settings of its controller
+    and protocol."""
+    simulation = occupant_simulation(settings, band, settings.letters[:n_occupants])
     return {
         "band": band,
         "occupant_letters": list(settings.letters[:n_occupants]),
         "seeds": settings.seed_list,
         "home": dataclasses.asdict(settings.home),
-        "occupant_training": dataclasses.asdict(settings.occupant_training),
+        "occupant_training": dataclasses.asdict(simulation.training),
+        **occupant_model_record(settings),
         **own,
     }
 
@@ -236,12 +263,36 @@ def _finished(
     return finished
 
 
-def _occupants_needed(pending: Sequence[Unit]) -> dict[float, int]:
-    """Per comfort band, the most occupants a pending unit of that band needs."""
-    largest: dict[float, int] = {}
+class _OccupantSet(NamedTuple):
+    """Occupants some pending units share: their settings, comfort band and the most needed."""
+
+    settings: ExperimentSettings
+    band: float
+    n: int
+
+
+def _occupant_key(unit: Unit, settings: ExperimentSettings) -> tuple:
+    """What tells the occupants of ``unit`` apart: its band and their whole configuration."""
+    own = settings if unit.settings is None else unit.settings
+    return unit.band, occupant_simulation(own, unit.band, own.letters)
+
+
+def _occupants_needed(
+    pending: Sequence[Unit], settings: ExperimentSettings
+) -> dict[tuple, _OccupantSet]:
+    """Per set of occupants (``_occupant_key``), the most a pending unit of that set needs."""
+    needed: dict[tuple, _OccupantSet] = {}
     for unit in pending:
-        largest[unit.band] = max(largest.get(unit.band, 0), unit.n_occupants)
-    return largest
+        own = settings if unit.settings is None else unit.settings
+        if own.seed_list != settings.seed_list:
+            raise ValueError(
+                f"unit {unit.name}: its settings' seeds {own.seed_list} are not the "
+                f"experiment's {settings.seed_list}"
+            )
+        key = _occupant_key(unit, settings)
+        largest = needed[key].n if key in needed else 0
+        needed[key] = _OccupantSet(own, unit.band, max(largest, unit.n_occupants))
+    return needed
 
 
 def _completed(pending: Sequence[Unit], run: Callable, workers: int) -> Iterator[tuple]:
@@ -290,21 +341,23 @@ def run_units(
     if reused:
         echo(f"resuming: reusing finished unit(s) {', '.join(reused)}")
     pending = [unit for unit in chosen if unit.name not in results]
-    largest = _occupants_needed(pending)
-    steps = len(largest) * settings.seeds + len(pending)
+    needed = _occupants_needed(pending, settings)
+    steps = len(needed) * settings.seeds + len(pending)
     desc = folder.name.replace("_", "-")
     with tqdm(total=steps, desc=desc, unit="step", disable=not progress) as bar:
-        trained: dict[float, list[TrainedOccupants]] = {}
-        for band, n in largest.items():
-            trained[band] = []
+        trained: dict[tuple, list[TrainedOccupants]] = {}
+        for key, (own, band, n) in needed.items():
+            trained[key] = []
+            clothing = f", clo ± {occupant_clothing_spread(own):g}"
             for seed in settings.seed_list:
-                bar.set_postfix_str(f"training {n} occupants, d={band}, seed {seed}")
+                bar.set_postfix_str(f"training {n} occupants, d={band}{clothing}, seed {seed}")
                 cache = out / OCCUPANT_CACHE
-                trained[band].append(trained_occupants(settings, band, seed, n, cache=cache))
+                trained[key].append(trained_occupants(own, band, seed, n, cache=cache))
                 bar.update()
 
         def run(unit: Unit) -> tuple[Unit, Any]:
-            occupants = [first_occupants(t, unit.n_occupants) for t in trained[unit.band]]
+            given = trained[_occupant_key(unit, settings)]
+            occupants = [first_occupants(t, unit.n_occupants) for t in given]
             result = unit.run(occupants)
             save_unit(unit_folder / f"{unit.name}.npz", unit.record, result, code)
             return unit, result
@@ -366,7 +419,8 @@ def run_experiment(
     for name, rows in tables.items():
         atomic_write(folder / name, csv_bytes(rows))
     figure_paths = experiment.figures(summary, results, folder)
-    record = run_metadata(dataclasses.asdict(settings), settings.seed_list, command or [])
+    config = settings if experiment.config is None else experiment.config
+    record = run_metadata(dataclasses.asdict(config), settings.seed_list, command or [])
     record["units"] = sorted(results)
     write_run_metadata(folder / "run.json", record)
     echo(experiment.text(summary))

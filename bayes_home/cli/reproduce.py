@@ -6,7 +6,13 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-__all__ = ["add_parser", "run_all_command", "run_exp_a_command", "run_neural_command"]
+__all__ = [
+    "add_parser",
+    "run_all_command",
+    "run_exp_a_command",
+    "run_neural_command",
+    "run_variability_command",
+]
 
 _EXP_A_DESCRIPTION = """\
 Experiment A of the paper (Section 5): how well the POSHS identifies who is home from the
@@ -50,7 +56,25 @@ Writes into OUT/{folder}/:
 _ALL_DESCRIPTION = """\
 Experiments A, B and C one after another into OUT/ (exp_a/, exp_b/, exp_c/, occupants/ shared
 by all three), then the report OUT/report.md with every table and figure beside the paper's.
---seeds and --occupant-counts apply to every experiment; --resume skips finished cells.
+--seeds, --occupant-counts and the occupant model (--clothing-spread, --paper-occupants) apply
+to every experiment; --resume skips finished cells. The variability sweep is not part of it
+(bayes-home reproduce variability).
+"""
+
+_VARIABILITY_DESCRIPTION = """\
+The variability sweep: Experiment A's main cells (d_0.25, 12d; N = 2, 3, 4, 5) as the
+occupants' clothing varies more from day to day. At each clothing spread S (clo: each episode an
+occupant wears clo - S, clo or clo + S, with one learnt policy per outfit) the occupants are
+trained anew (kept in OUT/occupants/) and the POSHS and the Bayes-optimal oracle run with
+Experiment A's protocol. Default spreads: 0 (one outfit), 0.1 (the default), 0.2 and 0.4.
+
+Writes into OUT/variability/:
+  summary.json     per spread and N, the POSHS's and the oracle's scores as in Experiment A's
+                   summary (mean and 95% Student-t interval over seeds)
+  variability.csv  mean test accuracy and F1 of both, per spread and N
+  variability.png  test accuracy against clothing spread, a panel per N, 95% bands
+  run.json         resolved config, seeds, package versions, git revision
+  units/           raw results of each finished (spread, N) (used by --resume)
 """
 
 _EXP_A_EPILOG = """\
@@ -94,6 +118,54 @@ def _add_common_options(parser, default_seeds: str, episodes: str) -> None:
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
+def _clothing_spread(text: str) -> float:
+    """``--clothing-spread`` / a ``--levels`` entry: a spread in clo, 0 … CLOTHING_SPREAD_MAX."""
+    from bayes_home.config import CLOTHING_SPREAD_MAX
+
+    try:
+        value = float(text)
+    except ValueError:
+        value = None
+    if value is None or not 0 <= value <= CLOTHING_SPREAD_MAX:  # NaN fails too
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not allowed: a spread in clo, 0 … {CLOTHING_SPREAD_MAX:g} "
+            "(0 = the same clothing every day)"
+        )
+    return value
+
+
+def _levels(text: str) -> tuple[float, ...]:
+    """``--levels 0,0.1,0.2``: distinct spreads in clo, comma-separated."""
+    words = text.split(",")
+    if any(not word.strip() for word in words):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not allowed: spreads in clo separated by commas, such as 0,0.1,0.2"
+        )
+    levels = tuple(_clothing_spread(word.strip()) for word in words)
+    if len(set(levels)) != len(levels):
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: distinct spreads")
+    return levels
+
+
+def _add_occupant_options(parser, spread: bool = True) -> None:
+    """The occupant model's options (``spread``: with ``--clothing-spread``)."""
+    if spread:
+        parser.add_argument(
+            "--clothing-spread",
+            type=_clothing_spread,
+            metavar="CLO",
+            help="the occupants' day-to-day clothing: each episode clo - CLO, clo or clo + CLO "
+            "(default: the occupant model's, 0.1; 0 with --paper-occupants)",
+        )
+    parser.add_argument(
+        "--paper-occupants",
+        action="store_true",
+        help="the paper's occupant model: one outfit, reset-only training from the optimistic "
+        "start"
+        + (" (with --clothing-spread: the paper's training, that clothing)" if spread else ""),
+    )
+
+
 def add_parser(subparsers) -> None:
     """Register ``reproduce`` and its experiments."""
     parser = subparsers.add_parser(
@@ -110,6 +182,7 @@ def add_parser(subparsers) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_common_options(exp_a, "10", "default 150")
+    _add_occupant_options(exp_a)
     exp_a.add_argument(
         "--config", type=Path, help="experiment TOML (default: the packaged exp_a.toml)"
     )
@@ -137,6 +210,7 @@ def add_parser(subparsers) -> None:
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         _add_common_options(command, "5", "default 175")
+        _add_occupant_options(command)
         command.add_argument(
             "--config", type=Path, help=f"experiment TOML (default: the packaged {folder}.toml)"
         )
@@ -152,11 +226,35 @@ def add_parser(subparsers) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_common_options(every, "10 for A, 5 for B and C", "defaults 150 / 175")
+    _add_occupant_options(every)
     every.set_defaults(run=run_all_command)
+    sweep = experiments.add_parser(
+        "variability",
+        help="Experiment A's POSHS and oracle against the occupants' day-to-day clothing spread",
+        description=_VARIABILITY_DESCRIPTION,
+        epilog=(
+            "examples:\n  bayes-home reproduce variability --seeds 5\n"
+            "  bayes-home reproduce variability --levels 0,0.1,0.3 --occupant-counts 2 3\n"
+            "  bayes-home reproduce variability --resume     # after an interruption"
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_common_options(sweep, "10", "default 150")
+    sweep.add_argument(
+        "--levels",
+        type=_levels,
+        metavar="S,S,...",
+        help="the clothing spreads in clo, comma-separated (default 0,0.1,0.2,0.4)",
+    )
+    _add_occupant_options(sweep, spread=False)
+    sweep.add_argument(
+        "--config", type=Path, help="Experiment A's TOML (default: the packaged exp_a.toml)"
+    )
+    sweep.set_defaults(run=run_variability_command)
 
 
 def _overrides(args: argparse.Namespace, config):
-    """The config with the command line's episode counts applied."""
+    """The config with the command line's episode counts and occupant model applied."""
     changes = {
         name: value
         for name, value in (
@@ -169,6 +267,10 @@ def _overrides(args: argparse.Namespace, config):
         changes["occupant_training"] = dataclasses.replace(
             config.occupant_training, episodes=args.occupant_episodes
         )
+    if args.paper_occupants:
+        changes["occupant_model"] = "paper"
+    if getattr(args, "clothing_spread", None) is not None:
+        changes["clothing_spread"] = args.clothing_spread
     return dataclasses.replace(config, **changes)
 
 
@@ -235,6 +337,25 @@ def run_neural_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_variability_command(args: argparse.Namespace) -> int:
+    """Resolve Experiment A's configuration and the levels, then run the variability sweep."""
+    from experiments.exp_a import DEFAULT_CONFIG, load_exp_a_config
+    from experiments.variability import DEFAULT_LEVELS, FOLDER, VariabilityConfig, run_variability
+
+    _check_out(args.out, (FOLDER,))
+    experiment = _overrides(args, load_exp_a_config(args.config or DEFAULT_CONFIG))
+    config = VariabilityConfig(experiment, args.levels or DEFAULT_LEVELS)
+    config = config.restrict(occupant_counts=args.occupant_counts, seeds=args.seeds)
+    run_variability(
+        config,
+        args.out,
+        resume=args.resume,
+        progress=not args.no_progress,
+        command=_command_line(args),
+    )
+    return 0
+
+
 def run_all_command(args: argparse.Namespace) -> int:
     """Experiments A, B and C into the same folder, then the report."""
     _check_out(args.out, ("exp_a", "exp_b", "exp_c"), report=True)  # all before the first
@@ -256,6 +377,8 @@ def _command_line(args: argparse.Namespace) -> list[str]:
         words.append(f"--{name.replace('_', '-')}")
         if isinstance(value, list):
             words += [str(v) for v in value]
+        elif isinstance(value, tuple):  # --levels
+            words.append(",".join(f"{v:g}" for v in value))
         elif value is not True:
             words.append(str(value))
     return words

@@ -5,6 +5,7 @@ given, and counts its calls. Only the occupants are real (one seed, trained for 
 the compiled chunk ``test_exp_a`` shares), trained once and then read from the cache.
 """
 
+import dataclasses
 import json
 import re
 from typing import NamedTuple
@@ -12,11 +13,18 @@ from typing import NamedTuple
 import numpy as np
 import pytest
 
-from bayes_home.config import TrainingConfig
+from bayes_home.config import (
+    CLOTHING_SPREAD,
+    PAPER_OCCUPANT_TRAINING,
+    OccupantSpec,
+    SimulationConfig,
+    TrainingConfig,
+)
 from bayes_home.provenance import run_metadata
 from experiments import runner
-from experiments.exp_a import ExpAConfig
+from experiments.exp_a import Cell, ExpAConfig, load_exp_a_config
 from experiments.runner import Experiment, Unit, run_experiment, run_units
+from experiments.settings import occupant_simulation
 from experiments.unit_files import code_version
 
 SETTINGS = ExpAConfig(
@@ -249,3 +257,115 @@ def test_unwritable_outputs_are_refused_before_any_unit_runs(tmp_path):
     with pytest.raises(ValueError, match=r"summary\.json is a folder"):
         run_experiment(experiment, SETTINGS, tmp_path, progress=False)
     assert calls == [] and not (tmp_path / "occupants").exists()  # nothing trained either
+
+
+# -- the occupant model (occupant_model, clothing_spread) -------------------------------------
+
+
+def _record_before_the_occupant_model(config, unit_name):
+    """A POSHS unit's record as the runner built it before the occupant-model settings."""
+    cell = next(cell for cell in config.cells() if cell.name == unit_name)
+    return {
+        "band": cell.variant.band,
+        "occupant_letters": list(config.letters[: cell.n_occupants]),
+        "seeds": config.seed_list,
+        "home": dataclasses.asdict(config.home),
+        "occupant_training": dataclasses.asdict(config.occupant_training),
+        "controller": "poshs",
+        "train_episodes": config.train_episodes,
+        "test_episodes": config.test_episodes,
+        "poshs": dataclasses.asdict(cell.poshs_config(config)),
+    }
+
+
+@pytest.mark.parametrize("spread", [None, CLOTHING_SPREAD])  # unset, or set to the default
+def test_the_default_occupant_model_keeps_the_unit_records_and_occupant_files(spread):
+    config = dataclasses.replace(ExpAConfig(), clothing_spread=spread)
+    for cell in config.cells():
+        record = cell.unit(config).record
+        assert record == _record_before_the_occupant_model(config, cell.name)
+    assert runner.occupant_cache_name(config, 0.25, 5, 0) == "d0.25_n5_seed0.npz"
+    before = SimulationConfig(
+        home=config.home,
+        occupants=tuple(OccupantSpec.paper(letter, band=0.50) for letter in "abc"),
+        training=config.occupant_training,
+    )
+    assert occupant_simulation(config, 0.50, "abc") == before  # so are the trained occupants
+
+
+def test_another_occupant_model_is_recorded_and_cached_apart():
+    default = ExpAConfig()
+    wide = dataclasses.replace(default, clothing_spread=0.2)
+    paper = dataclasses.replace(default, occupant_model="paper")
+    records = {
+        name: Cell(config.variants[0], 2).unit(config).record
+        for name, config in (("default", default), ("wide", wide), ("paper", paper))
+    }
+    assert records["wide"] == {
+        **records["default"],
+        "occupant_model": "default",
+        "clothing_spread": 0.2,
+    }
+    assert (records["paper"]["occupant_model"], records["paper"]["clothing_spread"]) == ("paper", 0)
+    assert records["paper"]["occupant_training"] == {
+        **records["default"]["occupant_training"],
+        **PAPER_OCCUPANT_TRAINING,  # the training it had, not the config's
+    }
+    names = {runner.occupant_cache_name(c, 0.25, 2, 0) for c in (default, wide, paper)}
+    assert names == {
+        "d0.25_n2_seed0.npz",
+        "default_clo0.2_d0.25_n2_seed0.npz",
+        "paper_clo0_d0.25_n2_seed0.npz",
+    }
+    mixed = dataclasses.replace(paper, clothing_spread=0.3)  # the paper's training, that clothing
+    simulation = occupant_simulation(mixed, 0.25, "ab")
+    assert {spec.clothing_spread for spec in simulation.occupants} == {0.3}
+    assert not simulation.training.random_start
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        (
+            {"occupant_model": "people"},
+            r"exp_a\.occupant_model = 'people' .*\['default', 'paper'\]",
+        ),
+        ({"clothing_spread": -0.1}, r"exp_a\.clothing_spread = -0\.1 .*0 … 1 "),
+        ({"clothing_spread": 1.5}, r"exp_a\.clothing_spread = 1\.5 "),
+        ({"clothing_spread": True}, r"exp_a\.clothing_spread = True "),
+    ],
+)
+def test_a_bad_occupant_model_is_named(changes, message):
+    with pytest.raises(ValueError, match=message):
+        ExpAConfig(**changes)
+
+
+def test_the_occupant_model_is_read_from_the_toml(tmp_path):
+    path = tmp_path / "exp_a.toml"
+    path.write_text('occupant_model = "paper"\nclothing_spread = 0\n')
+    config = load_exp_a_config(path)
+    assert (config.occupant_model, config.clothing_spread) == ("paper", 0.0)
+    assert isinstance(config.clothing_spread, float)  # TOML's 0 is a whole number
+
+
+class ClothingResult(NamedTuple):
+    levels: np.ndarray  # (seeds,) clothing levels of the occupants the unit was given
+
+
+def test_each_unit_gets_the_occupants_of_its_own_settings(tmp_path):
+    def clothing_unit(name, settings=None):
+        def run(occupants):
+            return ClothingResult(np.array([t.params().pmv.shape[1] for t in occupants]))
+
+        return Unit(name, 0.25, 2, {"name": name}, ClothingResult, run, settings)
+
+    one_outfit = dataclasses.replace(SETTINGS, clothing_spread=0.0)
+    units = [clothing_unit("default"), clothing_unit("one_outfit", one_outfit)]
+    results = run_units(units, SETTINGS, tmp_path, tmp_path / "exp_x", progress=False)
+    assert results["default"].levels.tolist() == [3]  # clo − 0.1, clo, clo + 0.1
+    assert results["one_outfit"].levels.tolist() == [1]
+    cached = sorted(path.name for path in (tmp_path / "occupants").iterdir())
+    assert cached == ["d0.25_n2_seed4.npz", "default_clo0_d0.25_n2_seed4.npz"]
+    elsewhere = dataclasses.replace(one_outfit, first_seed=5)
+    with pytest.raises(ValueError, match=r"unit other: its settings' seeds \[5\] are not"):
+        run_units([clothing_unit("other", elsewhere)], SETTINGS, tmp_path, tmp_path / "exp_x")

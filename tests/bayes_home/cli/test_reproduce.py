@@ -131,3 +131,109 @@ def test_an_unwritable_out_is_refused_before_any_work(
     error = capsys.readouterr().err
     assert error.startswith("bayes-home reproduce: error: --out ") and named in error
     assert error.count("\n") == 1
+
+
+# -- the occupant model and the variability sweep ---------------------------------------------
+
+
+@pytest.fixture
+def started(monkeypatch):
+    """The configs the experiments were started with (none of them runs)."""
+    from experiments import exp_a, exp_bc, variability
+
+    configs = []
+
+    def start(config, out, **options):
+        configs.append(config)
+        return {}
+
+    for module, name in (
+        (exp_a, "run_exp_a"),
+        (exp_bc, "run_neural_experiment"),
+        (variability, "run_variability"),
+    ):
+        monkeypatch.setattr(module, name, start)
+    return configs
+
+
+def test_the_occupant_options_reach_the_config(tmp_path, started):
+    out = ["--out", str(tmp_path)]
+    for argv in (["exp-a", *out], ["exp-b", *out]):
+        args = _parse(["reproduce", *argv, "--clothing-spread", "0.2", "--paper-occupants"])
+        assert args.run(args) == 0
+    assert [(c.occupant_model, c.clothing_spread) for c in started] == [("paper", 0.2)] * 2
+    args = _parse(["reproduce", "exp-c", *out])
+    args.run(args)
+    assert (started[-1].occupant_model, started[-1].clothing_spread) == ("default", None)
+
+
+@pytest.mark.parametrize("value", ["-0.1", "1.5", "nan", "thick"])
+def test_a_bad_clothing_spread_is_named(capsys, value):
+    with pytest.raises(SystemExit):
+        _parse(["reproduce", "exp-a", "--clothing-spread", value])
+    error = capsys.readouterr().err
+    assert f"argument --clothing-spread: {value!r} is not allowed: a spread in clo, 0 … 1" in error
+
+
+def test_the_sweep_resolves_its_levels_and_experiment(tmp_path, started):
+    argv = ["reproduce", "variability", "--out", str(tmp_path), "--seeds", "2"]
+    args = _parse([*argv, "--levels", "0,0.3", "--occupant-counts", "2", "--paper-occupants"])
+    assert args.run(args) == 0
+    (config,) = started
+    assert config.levels == (0.0, 0.3) and config.experiment.seeds == 2
+    assert config.experiment.occupant_model == "paper"
+    assert [cell.name for _, cell in config.cells()] == ["poshs_n2", "poshs_n2"]
+    assert reproduce._command_line(args) == [
+        *("bayes-home", "reproduce", "variability", "--levels", "0,0.3", "--occupant-counts", "2"),
+        *("--out", str(tmp_path), "--paper-occupants", "--seeds", "2"),
+    ]  # as run.json records it
+    args = _parse(argv)
+    args.run(args)
+    assert started[-1].levels == (0.0, 0.1, 0.2, 0.4)
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (["--levels", "0,,0.2"], "argument --levels: '0,,0.2' is not allowed: spreads in clo"),
+        (["--levels", "0,0.1,0"], "argument --levels: '0,0.1,0' is not allowed: distinct spreads"),
+        (["--levels", "0,2"], "argument --levels: '2' is not allowed: a spread in clo"),
+        (["--clothing-spread", "0.1"], "unrecognized arguments: --clothing-spread"),  # it sweeps
+    ],
+)
+def test_bad_sweep_options_are_named(capsys, options, message):
+    with pytest.raises(SystemExit):
+        _parse(["reproduce", "variability", *options])
+    assert message in capsys.readouterr().err
+
+
+def test_the_sweep_help_names_its_outputs(capsys):
+    with pytest.raises(SystemExit):
+        _parse(["reproduce", "variability", "--help"])
+    text = capsys.readouterr().out
+    for expected in ("variability.png", "summary.json", "--levels", "--paper-occupants"):
+        assert expected in text
+
+
+def test_all_runs_a_b_and_c_with_the_occupant_options_and_not_the_sweep(
+    tmp_path, started, monkeypatch
+):
+    from experiments import report
+
+    monkeypatch.setattr(report, "write_report", lambda out: out / "report.md")
+    args = _parse(["reproduce", "all", "--out", str(tmp_path), "--clothing-spread", "0"])
+    assert args.run(args) == 0
+    kinds = [getattr(config, "network", "exp_a") for config in started]
+    assert kinds == ["exp_a", "lstm", "transformer"]
+    assert {config.clothing_spread for config in started} == {0.0}
+
+
+def test_the_sweep_refuses_an_unwritable_out_before_any_work(tmp_path, capsys, started):
+    from bayes_home.cli import main
+
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "variability").write_text("a file")
+    assert main(["reproduce", "variability", "--out", str(tmp_path / "out")]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith("bayes-home reproduce: error: --out ") and "out/variability" in error
+    assert started == []
