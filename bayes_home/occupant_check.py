@@ -10,8 +10,13 @@
   |PMV| ≤ d, or where no grid point is inside it, the grid points of the least comfort penalty;
 - the **settled TH spread**: per activity, the sd across episodes of each episode's mean TH at
   its valid steps (0 for a clock; the day-to-day variability shows here);
-- the preferred temperature per activity and whether it is **ordered by metabolic rate**
-  (an activity of lower met is settled no cooler than one of higher met).
+- the **settled-comfortable share** per activity: the share of its valid steps (all episodes)
+  whose (clothing level, activity, T, H) is in the comfort target;
+- the preferred temperature per activity and whether it is **ordered by metabolic rate where
+  the comfort band allows it**: for every pair of activities with met_j < met_k, either T_j ≥ T_k,
+  or both settle inside their comfort target at ≥ 90 % of their valid steps (a band wide enough
+  to hold both lets the occupant settle either one anywhere inside it, so an inversion is no
+  fault).
 
 ``policy_map`` gives what the frozen occupant does on entering each activity at each T, H.
 """
@@ -25,22 +30,31 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bayes_home.config import ACTIVITY_LENGTH, N_ACTIVITIES, HomeConfig
+from bayes_home.config import ACTIVITY_LENGTH, N_ACTIVITIES, HomeConfig, TrainingConfig
 from bayes_home.home import SHS_NONE, HomeParams, make_home
-from bayes_home.occupants import TrainedOccupants, episode_metrics, make_batched_rollout
+from bayes_home.occupants import TrainedOccupants, episode_metrics
 from bayes_home.policy import SET_TH
 
 __all__ = [
+    "COMFORTABLE_SHARE",
+    "REWARD_TARGET",
+    "SLACK_PRESSES",
     "OccupantCheck",
     "check_occupants",
     "comfort_targets",
+    "dressed_rollout",
+    "ordered_by_met",
     "policy_map",
     "recovery",
+    "settled_comfortable",
     "settled_spread",
 ]
 
 REWARD_TARGET = 280.0  # the reliability target: a trained occupant's mean reward without an SHS
 SLACK_PRESSES = 2  # presses beyond the grid distance a recovering occupant may spend
+# [choice] An activity settled in its comfort target at this share of its valid steps or more
+# may be settled cooler than one of lower met (both are where the band lets them be).
+COMFORTABLE_SHARE = 0.9
 
 
 class OccupantCheck(NamedTuple):
@@ -53,7 +67,8 @@ class OccupantCheck(NamedTuple):
     preferred_temperature: tuple[float, ...]  # °C per activity, mean over episodes
     temperature_spread: tuple[float, ...]  # °C per activity, sd of episode means
     humidity_spread: tuple[float, ...]  # %RH per activity
-    ordered_by_met: bool
+    settled_comfortable: tuple[float, ...]  # per activity, share of valid steps in the target
+    ordered_by_met: bool  # where the comfort band allows it (see ``ordered_by_met``)
 
 
 def comfort_targets(params: HomeParams) -> jax.Array:
@@ -71,6 +86,33 @@ def _grid_distance(target: jax.Array) -> jax.Array:
     return masked.min(axis=(-2, -1))
 
 
+def _run_frozen(env, max_steps: int, key, state, params: HomeParams):
+    """``(final state, records)`` of the frozen occupant from ``state`` on, without an SHS."""
+
+    def run_step(state, key_step):
+        _, state, _, _, record = env.step(key_step, state, SHS_NONE, params)
+        return state, record
+
+    return jax.lax.scan(run_step, state, jax.random.split(key, max_steps))
+
+
+@functools.cache
+def dressed_rollout(home: HomeConfig, training: TrainingConfig | None):
+    """jit(vmap) over (keys, occupants): ``(records, clothing)`` of frozen episodes without an
+    SHS from the reset point. The records are those of ``make_batched_rollout`` with the same keys
+    (the same key derivation); ``clothing`` (episodes,) is each episode's clothing level, which
+    the records do not carry."""
+    env = make_home(home, training)
+
+    def rollout(key, params, occupant):
+        key_reset, key_steps = jax.random.split(key)
+        _, state = env.reset(key_reset, params, occupant)
+        _, records = _run_frozen(env, home.max_steps, key_steps, state, params)
+        return records, state.clothing
+
+    return jax.jit(jax.vmap(rollout, (0, None, 0)))
+
+
 @functools.cache
 def _recovery_runner(home: HomeConfig):
     """jit: recovered (n, C, 3, nT, nH) bool of every start state of every occupant."""
@@ -79,12 +121,7 @@ def _recovery_runner(home: HomeConfig):
     def from_start(key, params, occupant, clothing, activity, t_index, h_index, targets):
         _, state = env.reset(key, params, occupant, clothing=clothing)
         state = state._replace(activity=activity, temperature_index=t_index, humidity_index=h_index)
-
-        def run_step(state, key_step):
-            _, state, _, _, record = env.step(key_step, state, SHS_NONE, params)
-            return state, record
-
-        final, records = jax.lax.scan(run_step, state, jax.random.split(key, home.max_steps))
+        final, records = _run_frozen(env, home.max_steps, key, state, params)
         in_activity = records.active & (records.activity == activity)
         settled = in_activity & records.valid
         first = jnp.argmax(settled)
@@ -142,14 +179,41 @@ def settled_spread(records, n_activities: int = N_ACTIVITIES):
     return tuple(tuple(out[name]) for name in ("mean_t", "sd_t", "sd_h"))
 
 
-def ordered_by_met(met, preferred) -> bool:
-    """An activity of lower metabolic rate is settled no cooler than one of higher rate."""
-    return all(
-        preferred[j] >= preferred[k] - 1e-9
-        for j in range(len(met))
-        for k in range(len(met))
-        if met[j] < met[k] and np.isfinite(preferred[j]) and np.isfinite(preferred[k])
-    )
+def settled_comfortable(records, clothing, targets, n_activities: int = N_ACTIVITIES):
+    """Per activity: the share of the valid steps of all episodes whose (clothing level,
+    activity, T, H) is in the comfort target; NaN for an activity never settled.
+
+    ``records`` of one occupant (episode axis first, step axis last), ``clothing`` (episodes,)
+    each episode's level, ``targets`` (C, 3, nT, nH) bool (``comfort_targets`` of the occupant).
+    """
+    valid = np.asarray(records.valid)
+    activity = np.asarray(records.activity)
+    level = np.broadcast_to(np.asarray(clothing)[:, None], activity.shape)
+    inside = np.asarray(targets)[
+        level, activity, np.asarray(records.temperature_index), np.asarray(records.humidity_index)
+    ]
+    shares = []
+    for k in range(n_activities):
+        mask = valid & (activity == k)
+        shares.append(float(inside[mask].mean()) if mask.any() else np.nan)
+    return tuple(shares)
+
+
+def ordered_by_met(met, preferred, comfortable, share: float = COMFORTABLE_SHARE) -> bool:
+    """Ordered where the comfort band allows it: for every pair of activities with
+    met_j < met_k, the preferred temperature T_j ≥ T_k, or both activities settle inside their
+    comfort target at ≥ ``share`` of their valid steps (``comfortable``, per activity). Pairs
+    with an activity never settled (NaN) are not judged."""
+    n = len(met)
+    for j in range(n):
+        for k in range(n):
+            if not met[j] < met[k] or not (np.isfinite(preferred[j]) and np.isfinite(preferred[k])):
+                continue
+            in_band = comfortable[j] >= share and comfortable[k] >= share
+            # The preferred temperatures are means of grid values: 1e-9 °C absorbs their rounding.
+            if preferred[j] < preferred[k] - 1e-9 and not in_band:
+                return False
+    return True
 
 
 def check_occupants(trained: TrainedOccupants, episodes: int, seed: int) -> list[OccupantCheck]:
@@ -158,19 +222,21 @@ def check_occupants(trained: TrainedOccupants, episodes: int, seed: int) -> list
         raise ValueError(f"episodes = {episodes} is not allowed: a whole number ≥ 1")
     config, params = trained.config, trained.params()
     n = len(config.occupants)
-    rollout = make_batched_rollout(config.home, config.training)
+    rollout = dressed_rollout(config.home, config.training)
     keys = jax.random.split(jax.random.key(seed), n * episodes)
     occupants = jnp.repeat(jnp.arange(n), episodes)
-    records = jax.tree.map(
+    records, clothing = jax.tree.map(
         lambda a: np.asarray(a).reshape(n, episodes, *a.shape[1:]),
         rollout(keys, params, occupants),
     )
     metrics = episode_metrics(records)
     recovered = recovery(trained, seed)
+    targets = np.asarray(comfort_targets(params))
     checks = []
     for i, spec in enumerate(config.occupants):
         one = jax.tree.map(lambda a, i=i: a[i], records)
         mean_t, sd_t, sd_h = settled_spread(one)
+        comfortable = settled_comfortable(one, clothing[i], targets[i])
         reward = np.asarray(metrics.reward[i])
         checks.append(
             OccupantCheck(
@@ -181,7 +247,8 @@ def check_occupants(trained: TrainedOccupants, episodes: int, seed: int) -> list
                 preferred_temperature=mean_t,
                 temperature_spread=sd_t,
                 humidity_spread=sd_h,
-                ordered_by_met=ordered_by_met(spec.met, mean_t),
+                settled_comfortable=comfortable,
+                ordered_by_met=ordered_by_met(spec.met, mean_t, comfortable),
             )
         )
     return checks

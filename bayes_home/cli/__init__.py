@@ -9,9 +9,9 @@ from bayes_home import __version__
 
 def _subcommand_modules():
     """The modules that define subcommands, imported lazily so ``--help`` stays fast."""
-    from bayes_home.cli import bench, diagnose, identify, report, reproduce, simulate
+    from bayes_home.cli import bench, diagnose, identify, occupants, report, reproduce, simulate
 
-    return [simulate, identify, diagnose, reproduce, report, bench]
+    return [simulate, occupants, identify, diagnose, reproduce, report, bench]
 
 
 class _OneLineErrors(argparse.ArgumentParser):
