@@ -80,7 +80,8 @@ def _training(homes: int, repeats: int) -> dict:
     from bayes_home.home import home_params
     from bayes_home.occupants import make_train_chunk
 
-    config = SimulationConfig(occupants=(OccupantSpec.paper("a"),))
+    # One outfit: one learner per home, tables and comfort with a clothing axis of 1.
+    config = SimulationConfig(occupants=(OccupantSpec.paper("a", clothing_spread=0.0),))
     single = home_params(config.occupants, config.home, training=config.training)
     params = single._replace(
         pmv=jnp.repeat(single.pmv, homes, 0),
@@ -88,7 +89,7 @@ def _training(homes: int, repeats: int) -> dict:
         tables=jax.tree.map(lambda table: jnp.repeat(table, homes, 0), single.tables),
     )
     chunk = make_train_chunk(config)
-    keys = jax.random.split(jax.random.key(0), homes)
+    keys = jax.random.split(jax.random.key(0), homes).reshape(homes, 1)
     episodes = config.training.chunk_episodes
     compile_s, run_s = _timed(lambda: chunk(keys, params.tables, params, 0)[1].reward, repeats)
     return {"homes": homes, "compile_s": compile_s, "episodes_per_s": homes * episodes / run_s}

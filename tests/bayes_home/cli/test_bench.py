@@ -44,3 +44,9 @@ def test_json_reports_throughput_for_each_size(capsys):
 def test_non_positive_sizes_are_refused(argv):
     with pytest.raises(ValueError, match="must be whole numbers ≥ 1"):
         _run([*argv, "--skip-training"])
+
+
+def test_training_throughput_trains_one_learner_per_home():
+    # Each home is one learner of a one-outfit occupant: keys (homes, 1), a clothing axis of 1.
+    row = bench._training(2, 1)
+    assert row["homes"] == 2 and row["episodes_per_s"] > 0 and row["compile_s"] >= 0
