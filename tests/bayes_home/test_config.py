@@ -7,12 +7,14 @@ import numpy as np
 import pytest
 
 from bayes_home.config import (
+    PAPER_OCCUPANT_TRAINING,
     GridConfig,
     HomeConfig,
     OccupantSpec,
     SimulationConfig,
     TrainingConfig,
     load_config,
+    paper_occupant_model,
 )
 
 
@@ -62,6 +64,11 @@ def test_paper_occupants_have_the_spec_met():
         (lambda: TrainingConfig(learning_rate=0.0), ("training.learning_rate = 0.0", "(0, 1]")),
         (lambda: TrainingConfig(discount_root=1.0), ("training.discount_root = 1.0", "[0, 1)")),
         (lambda: TrainingConfig(chunk_episodes=0), ("training.chunk_episodes = 0",)),
+        (
+            lambda: TrainingConfig(disturbance_rate=1.5),
+            ("training.disturbance_rate = 1.5", "[0, 1]"),
+        ),
+        (lambda: TrainingConfig(disturbance_rate=-0.1), ("training.disturbance_rate = -0.1",)),
         (lambda: HomeConfig(max_steps=0), ("home.max_steps = 0", "≥ 1")),
         (lambda: HomeConfig(air_speed=-1.0), ("home.air_speed = -1.0",)),
         (lambda: GridConfig(temperature_min=20.0), ("grid.reset_temperature = 18.0", "20.0")),
@@ -110,18 +117,22 @@ def test_load_config_reads_every_section(tmp_path):
 
         [training]
         episodes = 50
+        disturbance_rate = 0.1
+        felt_comfort_start = false
 
         [[occupants]]
         name = "guest"
         met = [1.1, 1.3, 1.5]
         clothing = 0.7
         band = 0.5
+        clothing_spread = 0.2
         """,
     )
+    guest = OccupantSpec("guest", met=(1.1, 1.3, 1.5), clothing=0.7, band=0.5, clothing_spread=0.2)
     expected = SimulationConfig(
         home=HomeConfig(grid=GridConfig(reset_temperature=20.0), max_steps=150, shs_applied=False),
-        occupants=(OccupantSpec("guest", met=(1.1, 1.3, 1.5), clothing=0.7, band=0.5),),
-        training=TrainingConfig(episodes=50),
+        occupants=(guest,),
+        training=TrainingConfig(episodes=50, disturbance_rate=0.1, felt_comfort_start=False),
     )
     assert load_config(path) == expected
 
@@ -219,3 +230,87 @@ def test_iso_7730_bounds_are_accepted():
     OccupantSpec("x", met=(0.8, 1, 4), clothing=2.0, band=3.0)
     HomeConfig(mean_radiant_temperature=10.0, air_speed=1.0)
     HomeConfig(mean_radiant_temperature=40.0)
+
+
+# -- day-to-day clothing and the paper's occupant model ---------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("clothing", "spread", "levels"),
+    [
+        (0.5, 0.1, (0.4, 0.5, 0.6)),  # the default: clo 0.5 ± 0.1 (SPEC §2, issue 10)
+        (0.5, 0.0, (0.5,)),  # the paper's one outfit
+        (1.0, 0.3, (0.7, 1.0, 1.3)),
+        (0.05, 0.1, (0.0, 0.05, 0.15)),  # clipped to ISO 7730's 0 clo …
+        (1.95, 0.2, (1.75, 1.95, 2.0)),  # … and 2 clo
+        (0.0, 1.0, (0.0, 0.0, 1.0)),
+    ],
+)
+def test_clothing_levels(clothing, spread, levels):
+    spec = OccupantSpec("x", met=(1, 1, 1), clothing=clothing, clothing_spread=spread)
+    assert spec.clothing_levels == pytest.approx(levels)
+
+
+def test_paper_occupants_vary_their_clothing_by_default():
+    assert OccupantSpec.paper("a").clothing_spread == 0.1
+    assert OccupantSpec.paper("a", clothing_spread=0.0).clothing_levels == (0.5,)
+    assert OccupantSpec.paper("c", band=0.5, clothing_spread=0.2).clothing_levels == pytest.approx(
+        (0.3, 0.5, 0.7)
+    )
+
+
+@pytest.mark.parametrize(
+    ("spread", "allowed"),
+    [(-0.1, "0 … 1 clo"), (1.5, "0 … 1 clo"), (float("nan"), "finite"), ("0.1", "a number")],
+)
+def test_a_bad_clothing_spread_names_the_field(spread, allowed):
+    with raises_naming(f"occupant 'x'.clothing_spread = {spread!r}", allowed):
+        OccupantSpec("x", met=(1, 1, 1), clothing_spread=spread)
+
+
+def test_a_bad_clothing_spread_in_toml_names_the_field(tmp_path):
+    text = "[[occupants]]\nname = 'x'\nmet = [1, 1, 1]\nclothing_spread = 2.0\n"
+    with raises_naming("'x'.clothing_spread = 2.0", "0 … 1 clo"):
+        load_config(write(tmp_path, text))
+
+
+def test_simulation_clothing_levels_are_three_if_any_occupant_varies():
+    one = OccupantSpec.paper("a", clothing_spread=0.0)
+    assert SimulationConfig(occupants=(one,)).clothing_levels == 1
+    assert SimulationConfig(occupants=(one, OccupantSpec.paper("b"))).clothing_levels == 3
+    assert SimulationConfig().clothing_levels == 3
+
+
+def test_training_defaults_are_the_revised_occupant_model():
+    training = TrainingConfig()
+    assert training.felt_comfort_start and training.random_start
+    assert training.disturbance_rate == 0.05
+
+
+def test_paper_occupant_model_sets_the_papers_occupants_and_nothing_else():
+    config = SimulationConfig(
+        home=HomeConfig(max_steps=100),
+        occupants=(
+            OccupantSpec.paper("a"),
+            OccupantSpec("guest", met=(1.1, 1.3, 1.5), clothing=0.7, band=0.5, clothing_spread=0.3),
+        ),
+        training=TrainingConfig(episodes=77, learning_rate=0.2, disturbance_rate=0.2),
+    )
+    paper = paper_occupant_model(config)
+    assert PAPER_OCCUPANT_TRAINING == {
+        "random_start": False,
+        "disturbance_rate": 0.0,
+        "felt_comfort_start": False,
+    }
+    # One outfit, reset-only training from the optimistic start (SPEC §3) …
+    assert [spec.clothing_spread for spec in paper.occupants] == [0.0, 0.0]
+    assert paper.clothing_levels == 1
+    training = paper.training
+    assert not training.random_start and not training.felt_comfort_start
+    assert training.disturbance_rate == 0.0 and training.optimistic_start
+    # … and every other setting as it was.
+    assert paper.home == config.home
+    assert training == dataclasses.replace(config.training, **PAPER_OCCUPANT_TRAINING)
+    for before, after in zip(config.occupants, paper.occupants, strict=True):
+        assert after == dataclasses.replace(before, clothing_spread=0.0)
+    assert paper_occupant_model(paper) == paper

@@ -3,16 +3,18 @@ scoring, padding, vmap, and the Q-learning fixed points of ``learn``."""
 
 import dataclasses
 import functools
+import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from bayes_home.comfort import pmv_ppd
+from bayes_home.comfort import pmv_grid, pmv_ppd
 from bayes_home.config import HomeConfig, OccupantSpec, TrainingConfig
 from bayes_home.home import OCCUPANT_ACTIONS, SHS_ACTIONS, SHS_NONE, home_params, make_home
 from bayes_home.policy import Experience, OccupantTables, initial_tables
+from bayes_home.schedules import leave_costs
 
 HOME = HomeConfig()
 SHADOW_HOME = HomeConfig(shs_applied=False)
@@ -24,12 +26,14 @@ CONTINUE, LEAVE, SET_TH = 0, 1, 2  # activity-level actions
 INC_T, DEC_T, INC_H, DEC_H = 0, 1, 2, 3  # TH-option actions, same codes as the SHS's
 # A band so wide that no grid point is uncomfortable: rewards are the schedules alone.
 UNFUSSY = OccupantSpec("unfussy", met=(1.2, 1.2, 1.2), band=3.0)  # |PMV| ≤ 1.8 on the grid
+LEVELS = len(UNFUSSY.clothing_levels)  # 3: clothing varies from day to day by default
 TEMPERATURE_MOVE = {0: 1, 1: -1}  # SHS/TH action code -> grid steps
 HUMIDITY_MOVE = {2: 1, 3: -1}
 
 
-def forced_tables(choices=None, th_action=INC_T, home=HOME) -> OccupantTables:
-    """Q-tables of one occupant whose greedy policy is fixed by hand.
+def forced_tables(choices=None, th_action=INC_T, home=HOME, levels=LEVELS) -> OccupantTables:
+    """Q-tables of one occupant whose greedy policy is fixed by hand, the same at each of its
+    ``levels`` clothing levels.
 
     ``choices`` (3, 40) is the activity-level action at each (activity, progress) whatever the
     TH (default: always continue); the TH option always picks ``th_action``; the root is all
@@ -37,23 +41,24 @@ def forced_tables(choices=None, th_action=INC_T, home=HOME) -> OccupantTables:
     """
     choices = np.zeros((3, 40), int) if choices is None else np.asarray(choices)
     n_t, n_h = home.grid.n_temperatures, home.grid.n_humidities
-    activity = np.eye(3, dtype=np.float32)[choices][None, :, :, None, None, :]
+    activity = np.eye(3, dtype=np.float32)[choices][None, None, :, :, None, None, :]
     setting = np.eye(4, dtype=np.float32)[th_action]
     return OccupantTables(
-        root=jnp.zeros((1, 41, 41, 41, 3)),
-        activity=jnp.asarray(np.broadcast_to(activity, (1, 3, 40, n_t, n_h, 3))),
-        setting=jnp.asarray(np.broadcast_to(setting, (1, 3, n_t, n_h, 4))),
+        root=jnp.zeros((1, levels, 41, 41, 41, 3)),
+        activity=jnp.asarray(np.broadcast_to(activity, (1, levels, 3, 40, n_t, n_h, 3))),
+        setting=jnp.asarray(np.broadcast_to(setting, (1, levels, 3, n_t, n_h, 4))),
     )
 
 
 @functools.cache
 def episode_runner(home: HomeConfig):
-    """jit(run(key, params, occupant, shs_actions, epsilon)) -> (first state, per-step outputs)."""
+    """jit(run(key, params, occupant, shs_actions, epsilon, clothing)) -> (first state, per-step
+    outputs); ``clothing`` None draws the clothing level at reset."""
     env = make_home(home, TRAINING)
 
-    def run(key, params, occupant, shs_actions, epsilon):
+    def run(key, params, occupant, shs_actions, epsilon, clothing=None):
         key_reset, key_steps = jax.random.split(key)
-        _, state = env.reset(key_reset, params, occupant, epsilon)
+        _, state = env.reset(key_reset, params, occupant, epsilon, clothing=clothing)
 
         def one_step(state, inputs):
             key_step, shs_action = inputs
@@ -69,11 +74,12 @@ def episode_runner(home: HomeConfig):
     return jax.jit(run)
 
 
-def run_episode(tables, occupant_spec=UNFUSSY, home=HOME, shs_actions=None, seed=0):
+def run_episode(tables, occupant_spec=UNFUSSY, home=HOME, shs_actions=None, seed=0, clothing=None):
     params = home_params((occupant_spec,), home, tables)
     shs = jnp.full(N_STEPS, SHS_NONE, jnp.int32) if shs_actions is None else shs_actions
+    clothing = None if clothing is None else jnp.int32(clothing)
     first, (record, done, states, obs, shs_reward) = episode_runner(home)(
-        jax.random.key(seed), params, 0, jnp.asarray(shs, jnp.int32), 0.0
+        jax.random.key(seed), params, 0, jnp.asarray(shs, jnp.int32), 0.0, clothing
     )
     to_numpy = functools.partial(jax.tree.map, np.asarray)
     return to_numpy(first), to_numpy(record), np.asarray(done), to_numpy(states), to_numpy(obs)
@@ -130,12 +136,16 @@ def spec_penalty(pmv: float, band: float) -> float:
     return 0.0 if size <= band else -1.0 if size <= 1 else -2.0 if size <= 1.5 else -3.0
 
 
-def test_continue_at_an_uncomfortable_th_adds_the_comfort_penalty():
+@pytest.mark.parametrize("clothing", range(LEVELS))
+def test_continue_at_an_uncomfortable_th_adds_the_comfort_penalty(clothing):
     occupant = OccupantSpec.paper("a")
-    _, record, _, _, _ = run_episode(forced_tables(), occupant_spec=occupant)
-    # The occupant never moves TH, so every step is at the reset point 18 °C, 50 %RH.
+    _, record, _, _, _ = run_episode(forced_tables(), occupant_spec=occupant, clothing=clothing)
+    # The occupant never moves TH, so every step is at the reset point 18 °C, 50 %RH …
     assert np.all(record.temperature[record.active] == 18.0)
-    pmv = pmv_ppd(18.0, 25.0, 0.0, 50.0, np.array(occupant.met), 0.5, limit_inputs=False).pmv
+    # … dressed in the day's clothing: clo 0.4, 0.5 or 0.6 (SPEC §2 ± clothing_spread 0.1).
+    assert np.all(record.clothing == clothing)
+    clo = (0.4, 0.5, 0.6)[clothing]
+    pmv = pmv_ppd(18.0, 25.0, 0.0, 50.0, np.array(occupant.met), clo, limit_inputs=False).pmv
     penalties = np.array([spec_penalty(p, occupant.band) for p in np.asarray(pmv)])
     assert penalties.min() < 0  # the reset point is uncomfortable for at least one activity
     active = record.active
@@ -281,6 +291,84 @@ def test_shs_reward_is_zero_only_when_it_matches_the_occupant(
 
 
 # ------------------------------------------------------------------------------------------
+# Day-to-day clothing: one comfort table and one policy per clothing level, the level drawn at
+# reset (or given) and kept for the episode.
+
+ONE_OUTFIT = OccupantSpec.paper("a", clothing_spread=0.0)  # the paper's occupant a
+
+
+def test_home_params_tabulate_pmv_per_clothing_level():
+    # b dresses 0.4, 0.5 or 0.6 clo; the one-outfit a repeats its 0.5 clo at each of the levels.
+    params = home_params((ONE_OUTFIT, OccupantSpec.paper("b")), HOME)
+    assert params.pmv.shape == params.penalty.shape == (2, 3, 3, 15, 9)
+    assert params.tables.activity.shape[:2] == params.tables.setting.shape[:2] == (2, 3)
+    assert params.tables.root.shape[:2] == (2, 3)
+    pmv = np.asarray(params.pmv)
+    for met, clo, got in [(ONE_OUTFIT.met, 0.5, pmv[0, c]) for c in range(3)] + [
+        ((1.15, 1.25, 1.45), clo, pmv[1, c]) for c, clo in enumerate((0.4, 0.5, 0.6))
+    ]:
+        want = pmv_grid(TEMPERATURES, HUMIDITIES, np.array(met), clo, 25.0, 0.0, 0.0)
+        np.testing.assert_array_equal(got, np.asarray(want, np.float32))
+    # More clothing feels warmer everywhere (ISO 7730): PMV rises with clo at every point.
+    assert (pmv[1, 0] < pmv[1, 1]).all() and (pmv[1, 1] < pmv[1, 2]).all()
+
+
+N_RESETS = 3000
+# Counts of a uniform draw of 3 levels: binomial sd = √(3000 · 1/3 · 2/3) ≈ 26, so 5 sd ≈ 129
+# (a fair draw falls outside about once in 10⁶); a level never drawn is ~39 sd out, one drawn at
+# half or twice its share far more. (A 30 % share instead of 33 % would pass: 3.9 sd.)
+RESET_COUNT_ATOL = 5 * math.sqrt(N_RESETS * (1 / 3) * (2 / 3))
+
+
+def reset_many(params, clothing=None, home=HOME, epsilon=0.0):
+    env = make_home(home, TRAINING)
+    keys = jax.random.split(jax.random.key(11), N_RESETS)
+    reset = jax.vmap(lambda key: env.reset(key, params, 0, epsilon, clothing=clothing)[1])
+    return jax.tree.map(np.asarray, jax.jit(reset)(keys))
+
+
+def test_reset_draws_the_clothing_level_uniformly():
+    states = reset_many(home_params((OccupantSpec.paper("a"),), HOME))
+    counts = np.bincount(states.clothing, minlength=3)
+    assert counts.sum() == N_RESETS and len(counts) == 3
+    np.testing.assert_allclose(counts, N_RESETS / 3, atol=RESET_COUNT_ATOL)
+
+
+@pytest.mark.parametrize("clothing", range(3))
+def test_reset_dresses_the_occupant_as_told(clothing):
+    states = reset_many(home_params((OccupantSpec.paper("a"),), HOME), clothing=clothing)
+    assert np.all(states.clothing == clothing)
+
+
+def test_one_clothing_level_draws_nothing_at_reset():
+    # With one outfit the reset's keys are those it had before clothing varied: the random start
+    # and the exploring root's choice are those of clothing=0 given, key for key.
+    home = dataclasses.replace(HOME, grid=dataclasses.replace(HOME.grid, random_reset=True))
+    params = home_params((ONE_OUTFIT,), home)
+    assert params.pmv.shape[1] == 1
+    drawn, given = reset_many(params, home=home, epsilon=1.0), reset_many(params, 0, home, 1.0)
+    for name, value in drawn._asdict().items():
+        np.testing.assert_array_equal(value, getattr(given, name), err_msg=name)
+    assert np.all(drawn.clothing == 0)
+    assert len(np.unique(drawn.temperature_index)) == 15 and len(np.unique(drawn.activity)) == 3
+
+
+def test_the_occupant_acts_on_the_policy_of_the_days_clothing():
+    # Level 0 always continues, level 1 always presses incT, level 2 always leaves.
+    per_level = [forced_tables(np.full((3, 40), choice), INC_T, levels=1)
+                 for choice in (CONTINUE, SET_TH, LEAVE)]  # fmt: skip
+    tables = jax.tree.map(lambda *levels: jnp.concatenate(levels, 1), *per_level)
+    records = [run_episode(tables, clothing=c)[1] for c in range(3)]
+    for clothing, record in enumerate(records):
+        assert np.all(record.clothing == clothing)  # kept for the whole episode, padding too
+    assert np.all(records[0].occupant_action[records[0].active] == CONTINUE)
+    assert records[1].occupant_action[0] == OCCUPANT_ACTIONS.index("incT")
+    assert not np.any(records[1].valid)  # it never continues nor leaves: the timer ends it
+    assert np.all(records[2].occupant_action[records[2].active] == LEAVE)
+    assert records[2].reward.sum() == -leave_costs().sum()  # every c_k(t) paid, no r_k(t) earned
+
+
+# ------------------------------------------------------------------------------------------
 # Random occupants and a random SHS: invariants, and vmap equal to a loop.
 
 N_RANDOM_HOMES = 24
@@ -360,7 +448,12 @@ def test_random_episode_records_are_consistent(random_homes):
     np.testing.assert_array_equal(record.shs_reward, expected)
     np.testing.assert_array_equal(shs_reward, record.shs_reward)
     assert (states.progress <= 40).all()
-    # The observation never carries the occupant; it is (activity, T, H) of the new state.
+    # Each home's clothing level is drawn at reset and kept: the same at every step.
+    np.testing.assert_array_equal(record.clothing, states.clothing)
+    np.testing.assert_array_equal(record.clothing, record.clothing[:, :1].repeat(N_STEPS, 1))
+    assert set(np.unique(record.clothing)) <= {0, 1, 2}
+    # The observation never carries the occupant nor its clothing; it is (activity, T, H) of
+    # the new state.
     assert obs._fields == ("activity", "temperature_index", "humidity_index")
     np.testing.assert_array_equal(obs.temperature_index, states.temperature_index)
 
@@ -376,7 +469,9 @@ def test_vmap_over_homes_equals_a_python_loop(random_homes):
 # ------------------------------------------------------------------------------------------
 # Q-learning fixed points of ``learn``, from zero tables and a repeated hand-made experience.
 
-PLAIN_TRAINING = TrainingConfig(optimistic_start=False)
+# Zero start tables (neither the felt-comfort nor the optimistic start): the fixed points below
+# are those of ``learn`` alone.
+PLAIN_TRAINING = TrainingConfig(optimistic_start=False, felt_comfort_start=False)
 ALPHA = 0.3  # SPEC §3 α_0
 REPEATS = 3000  # slowest case contracts by 1 − α(1 − γ) = 0.985 a step: 0.985**3000 ≈ 1e-20
 T_INDEX, H_INDEX = 3, 4
@@ -386,7 +481,7 @@ RTOL = 1e-5
 
 def hand_experience(**changes) -> Experience:
     values = dict(
-        live=True, occupant=0, activity=0, progress=5, temperature_index=T_INDEX,
+        live=True, occupant=0, clothing=0, activity=0, progress=5, temperature_index=T_INDEX,
         humidity_index=H_INDEX, choice=CONTINUE, th_action=INC_T, reward=1.0, next_progress=6,
         next_temperature_index=T_INDEX, next_humidity_index=H_INDEX, activity_over=False,
         stint_start=[0, 0, 0], stint_return=0.0, stint_discount=1.0, root_progress=[6, 0, 0],
@@ -410,7 +505,7 @@ def repeated_learn():
 
 def learn_repeatedly(experience, tables=None, pmv=None):
     tables = initial_tables(1, HOME, PLAIN_TRAINING) if tables is None else tables
-    pmv = jnp.zeros((1, 3, 15, 9)) if pmv is None else pmv
+    pmv = jnp.zeros((1, 1, 3, 15, 9)) if pmv is None else pmv
     return tables, jax.tree.map(np.asarray, repeated_learn()(tables, experience, pmv))
 
 
@@ -425,37 +520,41 @@ def test_self_loop_continue_converges_to_the_geometric_sum():
     # Continue from a state back to itself: Q = r / (1 − γ_activity) = 1 / 0.05.
     experience = hand_experience(next_progress=5, reward=1.0)
     before, after = learn_repeatedly(experience)
-    np.testing.assert_allclose(after.activity[0, 0, 5, T_INDEX, H_INDEX, CONTINUE], 20.0, rtol=RTOL)
+    np.testing.assert_allclose(
+        after.activity[0, 0, 0, 5, T_INDEX, H_INDEX, CONTINUE], 20.0, rtol=RTOL
+    )
     assert changed_entries(before, after) == {"root": 0, "activity": 1, "setting": 0}
 
 
 def test_continue_converges_to_reward_plus_discounted_max_of_next_state():
     tables = initial_tables(1, HOME, PLAIN_TRAINING)
     tables = tables._replace(
-        activity=tables.activity.at[0, 0, 6, T_INDEX, H_INDEX].set(jnp.array([2.0, 7.0, -1.0]))
+        activity=tables.activity.at[0, 0, 0, 6, T_INDEX, H_INDEX].set(jnp.array([2.0, 7.0, -1.0]))
     )
     before, after = learn_repeatedly(hand_experience(reward=3.0), tables)
     # r + γ max Q' = 3 + 0.95 · 7
-    np.testing.assert_allclose(after.activity[0, 0, 5, T_INDEX, H_INDEX, CONTINUE], 9.65, rtol=RTOL)
-    np.testing.assert_array_equal(after.activity[0, 0, 6, T_INDEX, H_INDEX], [2.0, 7.0, -1.0])
+    np.testing.assert_allclose(
+        after.activity[0, 0, 0, 5, T_INDEX, H_INDEX, CONTINUE], 9.65, rtol=RTOL
+    )
+    np.testing.assert_array_equal(after.activity[0, 0, 0, 6, T_INDEX, H_INDEX], [2.0, 7.0, -1.0])
     assert changed_entries(before, after)["activity"] == 1
 
 
 def test_leave_is_terminal_for_the_activity_level():
     tables = initial_tables(1, HOME, PLAIN_TRAINING)
-    tables = tables._replace(activity=tables.activity.at[0, 0, 6].set(50.0))  # ignored: terminal
+    tables = tables._replace(activity=tables.activity.at[0, 0, 0, 6].set(50.0))  # ignored: terminal
     experience = hand_experience(choice=LEAVE, reward=-3.0, activity_over=True)
     _, after = learn_repeatedly(experience, tables)
-    np.testing.assert_allclose(after.activity[0, 0, 5, T_INDEX, H_INDEX, LEAVE], -3.0, rtol=RTOL)
+    np.testing.assert_allclose(after.activity[0, 0, 0, 5, T_INDEX, H_INDEX, LEAVE], -3.0, rtol=RTOL)
 
 
 def test_th_option_converges_to_effort_shaping_and_value_change():
-    here, there = (0, 0, 5, T_INDEX, H_INDEX), (0, 0, 5, T_INDEX + 1, H_INDEX)
+    here, there = (0, 0, 0, 5, T_INDEX, H_INDEX), (0, 0, 0, 5, T_INDEX + 1, H_INDEX)
     tables = initial_tables(1, HOME, PLAIN_TRAINING)
     activity = tables.activity.at[here].set(jnp.array([100.0, 0.0, 0.0]))
     tables = tables._replace(activity=activity.at[there].set(jnp.array([50.0, 0.0, 0.0])))
-    pmv = jnp.zeros((1, 3, 15, 9)).at[0, 0, T_INDEX, H_INDEX].set(-0.8)
-    pmv = pmv.at[0, 0, T_INDEX + 1, H_INDEX].set(-0.5)
+    pmv = jnp.zeros((1, 1, 3, 15, 9)).at[0, 0, 0, T_INDEX, H_INDEX].set(-0.8)
+    pmv = pmv.at[0, 0, 0, T_INDEX + 1, H_INDEX].set(-0.5)
     experience = hand_experience(
         choice=SET_TH, th_action=INC_T, reward=-1.0, next_progress=5,
         next_temperature_index=T_INDEX + 1,
@@ -465,7 +564,7 @@ def test_th_option_converges_to_effort_shaping_and_value_change():
     np.testing.assert_allclose(after.activity[(*here, SET_TH)], -1.0 + 50.0, rtol=RTOL)
     # Option: −effort + shaping·(|PMV| gain 0.3) + γ_setting (max Q there − max Q here).
     expected = -1.0 + 1.0 * 0.3 + 0.9 * (50.0 - 100.0)
-    np.testing.assert_allclose(after.setting[0, 0, T_INDEX, H_INDEX, INC_T], expected, rtol=RTOL)
+    np.testing.assert_allclose(after.setting[0, 0, 0, T_INDEX, H_INDEX, INC_T], expected, rtol=RTOL)
 
 
 @pytest.mark.parametrize(
@@ -476,14 +575,14 @@ def test_th_option_converges_to_effort_shaping_and_value_change():
 def test_root_converges_to_stint_return_plus_discounted_best_unfinished(root_progress, expected):
     tables = initial_tables(1, HOME, PLAIN_TRAINING)
     # At (40, 5, 0) activity 0 is finished: its 999 must be ignored, the best is 8.
-    root = tables.root.at[0, 40, 5, 0].set(jnp.array([999.0, 3.0, 8.0]))
-    tables = tables._replace(root=root.at[0, 40, 40, 40].set(999.0))
+    root = tables.root.at[0, 0, 40, 5, 0].set(jnp.array([999.0, 3.0, 8.0]))
+    tables = tables._replace(root=root.at[0, 0, 40, 40, 40].set(999.0))
     experience = hand_experience(
         choice=LEAVE, activity_over=True, root_update=True, stint_return=12.5,
         stint_discount=0.9**3, root_progress=root_progress,
     )  # fmt: skip
     _, after = learn_repeatedly(experience, tables)
-    np.testing.assert_allclose(after.root[0, 0, 0, 0, 0], expected, rtol=RTOL)
+    np.testing.assert_allclose(after.root[0, 0, 0, 0, 0, 0], expected, rtol=RTOL)
 
 
 def test_a_step_that_is_not_live_teaches_nothing():
@@ -492,3 +591,24 @@ def test_a_step_that_is_not_live_teaches_nothing():
     )
     before, after = learn_repeatedly(experience)
     assert changed_entries(before, after) == {"root": 0, "activity": 0, "setting": 0}
+
+
+def test_learning_at_one_clothing_level_leaves_the_other_alone():
+    # The TH-option case above, learnt by level 1 of two: its own tables and its own PMV.
+    here, there = (0, 1, 0, 5, T_INDEX, H_INDEX), (0, 1, 0, 5, T_INDEX + 1, H_INDEX)
+    tables = initial_tables(1, HOME, PLAIN_TRAINING, clothing_levels=2)
+    activity = tables.activity.at[here].set(jnp.array([100.0, 0.0, 0.0]))
+    tables = tables._replace(activity=activity.at[there].set(jnp.array([50.0, 0.0, 0.0])))
+    pmv = jnp.full((1, 2, 3, 15, 9), 2.0)  # level 0 feels otherwise: its PMV must not be used
+    pmv = pmv.at[0, 1, 0, T_INDEX, H_INDEX].set(-0.8).at[0, 1, 0, T_INDEX + 1, H_INDEX].set(-0.5)
+    experience = hand_experience(
+        clothing=1, choice=SET_TH, th_action=INC_T, reward=-1.0, next_progress=5,
+        next_temperature_index=T_INDEX + 1,
+    )  # fmt: skip
+    before, after = learn_repeatedly(experience, tables, pmv)
+    np.testing.assert_allclose(after.activity[(*here, SET_TH)], -1.0 + 50.0, rtol=RTOL)
+    expected = -1.0 + 1.0 * 0.3 + 0.9 * (50.0 - 100.0)
+    np.testing.assert_allclose(after.setting[0, 1, 0, T_INDEX, H_INDEX, INC_T], expected, rtol=RTOL)
+    assert changed_entries(before, after) == {"root": 0, "activity": 1, "setting": 1}
+    for name, table in before._asdict().items():
+        np.testing.assert_array_equal(getattr(after, name)[:, 0], table[:, 0], err_msg=name)

@@ -1,4 +1,5 @@
-"""Occupant training: the α/ε schedules, per-episode metrics, determinism, trained behaviour and
+"""Occupant training: the α/ε schedules, per-episode metrics, the random TH pushes, one learner
+per clothing level, determinism, trained behaviour (today's and the paper's occupant model) and
 save/load."""
 
 import dataclasses
@@ -9,9 +10,10 @@ import jax
 import numpy as np
 import pytest
 
-from bayes_home.config import SimulationConfig, TrainingConfig
-from bayes_home.home import StepRecord
+from bayes_home.config import N_ACTIVITIES, SimulationConfig, TrainingConfig
+from bayes_home.home import SHS_NONE, StepRecord
 from bayes_home.occupants import (
+    _disturbance,
     episode_metrics,
     load_occupants,
     save_occupants,
@@ -56,7 +58,7 @@ def test_episode_metrics_count_reward_th_steps_and_length():
     valid = np.array([[1, 0, 0, 1, 1, 0, 0, 0], [0, 1, 1, 1, 1, 1, 1, 0]], bool)
     reward = np.array([[2.0, -1, -1, 3, 0, 0, 0, 0], [-1, 5, 0, 0, 0, 0, 0, -2]])
     records = StepRecord(
-        active=active, occupant=None, activity=None, temperature=None, humidity=None,
+        active=active, occupant=None, clothing=None, activity=None, temperature=None, humidity=None,
         temperature_index=None, humidity_index=None, occupant_action=None, shs_action=None,
         valid=valid, reward=reward, shs_reward=None,
     )  # fmt: skip
@@ -71,9 +73,53 @@ def test_training_reports_progress_per_chunk_and_curves(small_config):
     trained = train_occupants(0, small_config, progress=done.append)
     assert done == [25, 50]
     assert trained.names == ("a", "b") and trained.seed == 0
+    # One learner per occupant and clothing level (clo 0.4, 0.5, 0.6): curves (n, C, episodes).
+    assert small_config.clothing_levels == 3
     for curve in trained.training_metrics:
-        assert curve.shape == (2, 50)
+        assert curve.shape == (2, 3, 50)
     assert (np.asarray(trained.training_metrics.length) <= 140).all()
+    for table in trained.tables:
+        assert table.shape[:2] == (2, 3)
+    # The three learners of an occupant are three learners: their own keys and comfort.
+    reward = np.asarray(trained.training_metrics.reward)
+    assert not np.array_equal(reward[0, 0], reward[0, 1])
+    assert not np.array_equal(reward[0, 1], reward[0, 2])
+
+
+N_PUSH_KEYS = 20_000
+
+
+def binomial_atol(n: int, p: float) -> float:
+    """5 binomial sd of a count of ``n`` draws at probability ``p``: a 0.05 rate drawn as 0.04 or
+    0.06 is 6 sd out, a button never or twice as often pressed far beyond."""
+    return 5 * math.sqrt(n * p * (1 - p))
+
+
+def pushes(rate: float) -> np.ndarray:
+    keys = jax.random.split(jax.random.key(5), N_PUSH_KEYS)
+    return np.asarray(jax.jit(jax.vmap(lambda key: _disturbance(key, rate)[1]))(keys))
+
+
+def test_no_disturbance_draws_nothing():
+    key = jax.random.key(5)
+    same, action = _disturbance(key, 0.0)
+    assert same is key and action == SHS_NONE  # the key stream of the paper's training
+
+
+def test_disturbance_at_rate_one_always_pushes_a_random_button():
+    counts = np.bincount(pushes(1.0), minlength=5)
+    assert counts[SHS_NONE] == 0
+    np.testing.assert_allclose(counts[:4], N_PUSH_KEYS / 4, atol=binomial_atol(N_PUSH_KEYS, 0.25))
+
+
+def test_disturbance_pushes_at_its_rate():
+    rate = TrainingConfig().disturbance_rate
+    pushed = (pushes(rate) != SHS_NONE).sum()
+    assert abs(pushed - rate * N_PUSH_KEYS) <= binomial_atol(N_PUSH_KEYS, rate)
+    key = jax.random.key(5)
+    assert not np.array_equal(  # a push draws: the key the step goes on with is a new one
+        jax.random.key_data(_disturbance(key, rate)[0]), jax.random.key_data(key)
+    )
 
 
 def same_tables(one, other) -> bool:
@@ -109,9 +155,53 @@ def test_a_trained_occupant_behaves(paper_trained):
     temperature = row["preferred_temperature"]["mean"]
     # met 1.0 (activity 0) prefers warmer air than met 1.4 (activity 2) (SPEC §3: 26–27 vs 21–23).
     assert temperature[0] > temperature[2]
-    # Training improved the occupant: last 50 episodes beat the first 50 (ε ≈ 1 there).
+    # Training improved every learner of the occupant (one per clothing level): its last 50
+    # episodes beat its first 50 (ε ≈ 1 there).
     curve = np.asarray(paper_trained.training_metrics.reward[0])
-    assert curve[-50:].mean() > curve[:50].mean()
+    assert curve.shape == (3, 350)
+    assert (curve[:, -50:].mean(-1) > curve[:, :50].mean(-1)).all()
+
+
+def preferred_temperature(records, occupant: int, episodes) -> np.ndarray:
+    """Mean T at valid steps per activity over the chosen episodes of one occupant."""
+    valid = records.valid[occupant][episodes]
+    activity = records.activity[occupant][episodes]
+    temperature = records.temperature[occupant][episodes]
+    return np.array([temperature[valid & (activity == k)].mean() for k in range(N_ACTIVITIES)])
+
+
+def test_a_trained_occupant_dresses_differently_from_day_to_day(paper_trained):
+    records = jax.tree.map(np.asarray, simulate(paper_trained, 50, seed=1))
+    for occupant in range(2):
+        clothing = records.clothing[occupant, :, 0]
+        np.testing.assert_array_equal(records.clothing[occupant], clothing[:, None].repeat(140, 1))
+        assert set(clothing) == {0, 1, 2}  # 50 draws of 3 levels: each drawn
+        # A frozen occupant's episode is fixed by its clothing (greedy, one reset point) …
+        for level in range(3):
+            same = records.temperature[occupant][clothing == level]
+            np.testing.assert_array_equal(same, same[:1].repeat(len(same), 0))
+        # … and comfortable at each level: the SPEC §3 calibration holds for every outfit.
+        for level in range(3):
+            reward = records.reward[occupant][clothing == level].sum(-1)
+            assert 275 <= reward.mean() <= 294, (occupant, level)
+        # Lighter clothing, warmer air (PMV rises with clo: a lower neutral T at 0.6 than 0.4).
+        lightest, warmest = (
+            preferred_temperature(records, occupant, clothing == c) for c in (0, 2)
+        )
+        assert (lightest > warmest).all(), (occupant, lightest, warmest)
+
+
+def test_the_papers_occupant_model_is_the_same_every_day(paper_model_trained):
+    # One learner per occupant (one outfit), and its frozen episodes are all alike.
+    assert paper_model_trained.config.clothing_levels == 1
+    for curve in paper_model_trained.training_metrics:
+        assert curve.shape == (2, 1, 350)
+    records = jax.tree.map(np.asarray, simulate(paper_model_trained, 5, seed=1))
+    assert not records.clothing.any()
+    for name, values in records._asdict().items():
+        np.testing.assert_array_equal(values, values[:, :1].repeat(5, 1), err_msg=name)
+    row = rollout_summary(records, paper_model_trained.names)["occupants"]["a"]
+    assert 275 <= row["mean_reward"] <= 294  # SPEC §3 calibration (paper 283–284)
 
 
 def test_save_load_round_trip(tmp_path, small_trained, small_config):

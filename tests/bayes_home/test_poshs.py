@@ -1,11 +1,12 @@
 """Tests of the POSHS controller (SPEC §5): Q update, pool logic, the cautious applied SHS, shadow
 training and ``run_poshs`` end to end.
 
-Every rollout uses the paper-trained occupants a and b in a home whose timer is cut to 60 steps:
-occupant a then reaches only two of its three activities, which exercises the "activity without
-a valid observation" branches, and every compiled function stays small. The frozen occupant acts
-greedily without drawing random numbers, so in shadow mode its episode is the same for every key;
-several tests lean on that and check it first.
+Every rollout uses occupants a and c of the paper's occupant model (one outfit, reset-only
+training: ``paper_occupant_model``) in a home whose timer is cut to 60 steps: occupant a then
+reaches only two of its three activities, which exercises the "activity without a valid
+observation" branches, and every compiled function stays small. The frozen occupant acts greedily
+without drawing random numbers and always wears the same clothing, so in shadow mode its episode
+is the same for every key; several tests lean on that and check it first.
 """
 
 import dataclasses
@@ -15,9 +16,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from bayes_home.config import N_ACTIVITIES, HomeConfig, OccupantSpec, SimulationConfig
+from bayes_home.config import N_ACTIVITIES, HomeConfig
 from bayes_home.home import OCCUPANT_ACTIONS, SHS_ACTIONS, SHS_NONE
-from bayes_home.occupants import make_rollout, train_occupants
+from bayes_home.occupants import make_rollout
 from bayes_home.poshs import (
     PoolState,
     PoshsConfig,
@@ -94,11 +95,11 @@ def _entry(mean, std):
 
 
 @pytest.fixture(scope="module")
-def params():
-    """Occupants a and c (paper training, seed 0): their TH habits differ in the activities a
-    60-step episode reaches (a and b share 23 °C / 50 %RH there, so could not be told apart)."""
-    config = SimulationConfig(occupants=(OccupantSpec.paper("a"), OccupantSpec.paper("c")))
-    return train_occupants(0, config).params()
+def params(paper_model_trained):
+    """Occupants a and c (the paper's occupant model, seed 0): their TH habits differ in the
+    activities a 60-step episode reaches (a and b share 23 °C / 50 %RH there, so could not be
+    told apart)."""
+    return paper_model_trained.params()
 
 
 def shadow_episode_of(config: PoshsConfig):

@@ -58,6 +58,7 @@ def hand_records() -> StepRecord:
     return StepRecord(
         active=np.array([[[1, 1, 1, 1]], [[1, 1, 1, 0]]], bool),
         occupant=np.array([[[0] * 4], [[1] * 4]]),
+        clothing=np.array([[[2] * 4], [[0] * 4]]),  # ground truth: neither summarised nor logged
         activity=np.array([[[0, 0, 2, 2]], [[1, 1, 1, 1]]]),
         temperature=np.array([[[20.0, 21.0, 24.0, 22.0]], [[18.0, 19.0, 19.0, 19.0]]]),
         humidity=np.array([[[50.0, 50.0, 40.0, 60.0]], [[50.0, 50.0, 55.0, 55.0]]]),
