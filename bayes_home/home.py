@@ -221,6 +221,8 @@ def _reset(home: HomeConfig, key, params: HomeParams, occupant, epsilon=0.0, clo
     if clothing is None and n_levels > 1:  # one level draws nothing: the paper's key streams
         key, key_clothing = jax.random.split(key)
         clothing = jax.random.randint(key_clothing, (), 0, n_levels)
+    if isinstance(clothing, int) and not 0 <= clothing < n_levels:
+        raise ValueError(f"clothing = {clothing} is not allowed: a level 0 … {n_levels - 1}")
     clothing = jnp.asarray(0 if clothing is None else clothing, jnp.int32)
     key_start, key_root = jax.random.split(key)
     if grid.random_reset:

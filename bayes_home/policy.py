@@ -100,7 +100,8 @@ def _felt_comfort_tables(training: TrainingConfig, pmv: np.ndarray, penalty: np.
     """
     rewards = activity_rewards()[:, None, None, :]  # (3, 1, 1, 40)
     stay = _remaining_value(rewards + penalty[..., None], training.discount_activity)
-    best = _remaining_value(activity_rewards(), training.discount_activity)[:, None, None, :]
+    least_penalty = penalty.max(axis=(-2, -1), keepdims=True)[..., None]  # 0 where a band exists
+    best = _remaining_value(rewards + least_penalty, training.discount_activity)
     presses = np.maximum(comfort_distance(penalty), 1)[..., None]
     gamma = training.discount_activity_setting
     walk_cost = training.setting_effort * (

@@ -340,6 +340,13 @@ def test_reset_dresses_the_occupant_as_told(clothing):
     assert np.all(states.clothing == clothing)
 
 
+@pytest.mark.parametrize("clothing", [-1, 3])
+def test_reset_refuses_a_clothing_level_the_occupant_does_not_have(clothing):
+    params = home_params((OccupantSpec.paper("a"),), HOME)
+    with pytest.raises(ValueError, match=f"clothing = {clothing} is not allowed: a level 0 … 2"):
+        make_home(HOME).reset(jax.random.key(0), params, 0, clothing=clothing)
+
+
 def test_one_clothing_level_draws_nothing_at_reset():
     # With one outfit the reset's keys are those it had before clothing varied: the random start
     # and the exploring root's choice are those of clothing=0 given, key for key.

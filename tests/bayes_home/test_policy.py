@@ -188,11 +188,6 @@ def test_the_papers_start_is_the_same_at_every_clothing_level(optimistic):
         assert not np.asarray(tables.activity).any()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="policy._felt_comfort_tables values setTH as if the walk ended inside the band, also "
-    "when no grid point is (reported, not fixed here)",
-)
 def test_felt_comfort_stays_at_the_least_uncomfortable_th_when_none_is_comfortable():
     # Warmly dressed (1.5 clo) at met 1.4, no grid point is inside d_0.25 in activity 2: the
     # target is the least uncomfortable point, and walking there from there cannot pay.
