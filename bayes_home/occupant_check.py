@@ -30,10 +30,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bayes_home.config import ACTIVITY_LENGTH, N_ACTIVITIES, HomeConfig, TrainingConfig
+from bayes_home.config import ACTIVITY_LENGTH, N_ACTIVITIES, HomeConfig
 from bayes_home.home import SHS_NONE, HomeParams, make_home
-from bayes_home.occupants import TrainedOccupants, episode_metrics
-from bayes_home.policy import SET_TH
+from bayes_home.occupants import TrainedOccupants, episode_metrics, make_batched_rollout
+from bayes_home.policy import SET_TH, comfort_distance
 
 __all__ = [
     "COMFORTABLE_SHARE",
@@ -42,7 +42,6 @@ __all__ = [
     "OccupantCheck",
     "check_occupants",
     "comfort_targets",
-    "dressed_rollout",
     "ordered_by_met",
     "policy_map",
     "recovery",
@@ -77,15 +76,6 @@ def comfort_targets(params: HomeParams) -> jax.Array:
     return params.penalty == best
 
 
-def _grid_distance(target: jax.Array) -> jax.Array:
-    """(…, nT, nH) grid (L1) distance from every point to the nearest target point."""
-    n_t, n_h = target.shape[-2:]
-    t, h = jnp.meshgrid(jnp.arange(n_t), jnp.arange(n_h), indexing="ij")
-    distance = jnp.abs(t[:, :, None, None] - t) + jnp.abs(h[:, :, None, None] - h)
-    masked = jnp.where(target[..., None, None, :, :], distance, n_t + n_h)
-    return masked.min(axis=(-2, -1))
-
-
 def _run_frozen(env, max_steps: int, key, state, params: HomeParams):
     """``(final state, records)`` of the frozen occupant from ``state`` on, without an SHS."""
 
@@ -97,28 +87,11 @@ def _run_frozen(env, max_steps: int, key, state, params: HomeParams):
 
 
 @functools.cache
-def dressed_rollout(home: HomeConfig, training: TrainingConfig | None):
-    """jit(vmap) over (keys, occupants): ``(records, clothing)`` of frozen episodes without an
-    SHS from the reset point. The records are those of ``make_batched_rollout`` with the same keys
-    (the same key derivation); ``clothing`` (episodes,) is each episode's clothing level, which
-    the records do not carry."""
-    env = make_home(home, training)
-
-    def rollout(key, params, occupant):
-        key_reset, key_steps = jax.random.split(key)
-        _, state = env.reset(key_reset, params, occupant)
-        _, records = _run_frozen(env, home.max_steps, key_steps, state, params)
-        return records, state.clothing
-
-    return jax.jit(jax.vmap(rollout, (0, None, 0)))
-
-
-@functools.cache
 def _recovery_runner(home: HomeConfig):
     """jit: recovered (n, C, 3, nT, nH) bool of every start state of every occupant."""
     env = make_home(home)
 
-    def from_start(key, params, occupant, clothing, activity, t_index, h_index, targets):
+    def from_start(key, params, occupant, clothing, activity, t_index, h_index, targets, distance):
         _, state = env.reset(key, params, occupant, clothing=clothing)
         state = state._replace(activity=activity, temperature_index=t_index, humidity_index=h_index)
         final, records = _run_frozen(env, home.max_steps, key, state, params)
@@ -128,11 +101,11 @@ def _recovery_runner(home: HomeConfig):
         presses = (records.active & ~records.valid & (jnp.arange(home.max_steps) < first)).sum()
         target = targets[occupant, clothing, activity]
         arrived = target[records.temperature_index[first], records.humidity_index[first]]
-        allowed = _grid_distance(target)[t_index, h_index] + SLACK_PRESSES
+        allowed = distance[occupant, clothing, activity, t_index, h_index] + SLACK_PRESSES
         completed = final.progress[activity] >= ACTIVITY_LENGTH
         return settled.any() & arrived & (presses <= allowed) & completed
 
-    def run(key, params):
+    def run(key, params, distance):
         n, n_levels, _, n_t, n_h = params.pmv.shape
         targets = comfort_targets(params)
         grids = jnp.meshgrid(
@@ -141,8 +114,8 @@ def _recovery_runner(home: HomeConfig):
         )  # fmt: skip
         starts = [g.ravel() for g in grids]
         keys = jax.random.split(key, starts[0].size)
-        recovered = jax.vmap(from_start, (0, None, 0, 0, 0, 0, 0, None))(
-            keys, params, *starts, targets
+        recovered = jax.vmap(from_start, (0, None, 0, 0, 0, 0, 0, None, None))(
+            keys, params, *starts, targets, distance
         )
         return recovered.reshape(n, n_levels, N_ACTIVITIES, n_t, n_h)
 
@@ -152,7 +125,9 @@ def _recovery_runner(home: HomeConfig):
 def recovery(trained: TrainedOccupants, seed: int = 0) -> np.ndarray:
     """(n, C, 3, nT, nH) bool: which start states each frozen occupant recovers from."""
     run = _recovery_runner(trained.config.home)
-    return np.asarray(run(jax.random.key(seed), trained.params()))
+    params = trained.params()
+    distance = jnp.asarray(comfort_distance(params.penalty))
+    return np.asarray(run(jax.random.key(seed), params, distance))
 
 
 def settled_spread(records, n_activities: int = N_ACTIVITIES):
@@ -222,13 +197,14 @@ def check_occupants(trained: TrainedOccupants, episodes: int, seed: int) -> list
         raise ValueError(f"episodes = {episodes} is not allowed: a whole number ≥ 1")
     config, params = trained.config, trained.params()
     n = len(config.occupants)
-    rollout = dressed_rollout(config.home, config.training)
+    rollout = make_batched_rollout(config.home, config.training)
     keys = jax.random.split(jax.random.key(seed), n * episodes)
     occupants = jnp.repeat(jnp.arange(n), episodes)
-    records, clothing = jax.tree.map(
+    records = jax.tree.map(
         lambda a: np.asarray(a).reshape(n, episodes, *a.shape[1:]),
         rollout(keys, params, occupants),
     )
+    clothing = records.clothing[..., 0]  # each episode's level (n, episodes)
     metrics = episode_metrics(records)
     recovered = recovery(trained, seed)
     targets = np.asarray(comfort_targets(params))

@@ -15,7 +15,6 @@ from bayes_home.home import home_params
 from bayes_home.occupant_check import (
     check_occupants,
     comfort_targets,
-    dressed_rollout,
     ordered_by_met,
     policy_map,
     recovery,
@@ -157,15 +156,12 @@ def test_check_of_forced_occupants(pressing, never_pressing):
         np.testing.assert_array_equal(shares[np.isfinite(shares)], 1.0)
 
 
-def test_the_checks_rollout_is_the_simulators(small_trained):
+def test_records_carry_each_episodes_clothing_level(small_trained):
     config, params = small_trained.config, small_trained.params()
     keys = jax.random.split(jax.random.key(3), 8)
-    occupants = jnp.array([0, 1] * 4)
-    records, clothing = dressed_rollout(config.home, config.training)(keys, params, occupants)
-    simulated = make_batched_rollout(config.home, config.training)(keys, params, occupants)
-    for name, field in records._asdict().items():
-        np.testing.assert_array_equal(field, getattr(simulated, name), err_msg=name)
-    assert clothing.shape == (8,) and set(np.asarray(clothing)) <= {0, 1, 2}
+    records = make_batched_rollout(config.home, config.training)(keys, params, jnp.arange(8) % 2)
+    clothing = np.asarray(records.clothing)
+    assert np.all(clothing == clothing[:, :1]) and set(clothing[:, 0]) <= {0, 1, 2}
 
 
 # Three episodes of four steps; activity 2 is never settled (its one step is not valid).
