@@ -149,6 +149,15 @@ def _grouped(values: Mapping[str, str]) -> str:
     return "; ".join(f"{', '.join(names)}: {value}" for value, names in groups.items())
 
 
+def _occupant_model_text(model: Mapping[str, Any] | None) -> str:
+    """``"default, clothing ± 0.1 clo per day"`` from a summary's ``occupant_model``."""
+    if not model:
+        return "not recorded"
+    spread = model.get("clothing_spread", 0)
+    clothing = f"clothing ± {spread:g} clo per day" if spread else "the same clothing every day"
+    return f"{model.get('model', 'default')}, {clothing}"
+
+
 # -- sections --------------------------------------------------------------------------------
 
 
@@ -156,10 +165,13 @@ def _header(summaries: Mapping[str, Mapping]) -> list[str]:
     seeds = {name: _seeds_text(s.get("seeds")) for name, s in summaries.items()}
     intervals = {name: s.get("interval", "not recorded") for name, s in summaries.items()}
     missing = [f"{e}/{SUMMARY_NAME}" for e in EXPERIMENTS if e not in summaries]
+    models = {name: _occupant_model_text(s.get("occupant_model")) for name, s in summaries.items()}
     lines = [
         "# Results beside the paper",
         "",
         f"Seeds: {_grouped(seeds)}.",
+        "",
+        f"Occupant model: {_grouped(models)}.",
         "",
         f"Our values: {_grouped(intervals)}, written `mean [low, high]` (the mean alone with one "
         "seed); the paper's value is beside ours in parentheses.",

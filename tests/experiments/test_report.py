@@ -250,6 +250,20 @@ def test_the_header_names_seeds_interval_and_what_was_read(tmp_path):
     assert "Not found" not in text
 
 
+def test_the_header_names_the_occupant_model_of_each_experiment(tmp_path):
+    summaries = all_three()
+    for name in ("exp_a", "exp_b"):
+        summaries[name]["occupant_model"] = {"model": "default", "clothing_spread": 0.1}
+    summaries["exp_c"]["occupant_model"] = {"model": "paper", "clothing_spread": 0.0}
+    text = report_of(tmp_path, **summaries)
+    assert (
+        "Occupant model: exp_a, exp_b: default, clothing ± 0.1 clo per day; "
+        "exp_c: paper, the same clothing every day." in text
+    )
+    del summaries["exp_c"]["occupant_model"]
+    assert "exp_c: not recorded." in report_of(tmp_path, **summaries)
+
+
 # -- notable differences ---------------------------------------------------------------------
 
 
