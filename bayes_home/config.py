@@ -340,6 +340,12 @@ def _occupants_from(values: Any) -> tuple[OccupantSpec, ...]:
     )
 
 
+def clothing_level_count(occupants: tuple[OccupantSpec, ...]) -> int:
+    """Clothing levels per occupant, the same for all: the most any occupant has (3 if any
+    occupant's clothing varies from day to day, else 1); one with fewer repeats its own."""
+    return max(len(spec.clothing_levels) for spec in occupants)
+
+
 @dataclass(frozen=True)
 class SimulationConfig:
     """Everything a simulation run needs: the home, the occupants, their training."""
@@ -357,9 +363,8 @@ class SimulationConfig:
 
     @property
     def clothing_levels(self) -> int:
-        """Clothing levels per occupant, the same for all (3 if any occupant's clothing varies
-        from day to day, else 1); an occupant whose clothing does not vary repeats its one."""
-        return 3 if any(spec.clothing_spread > 0 for spec in self.occupants) else 1
+        """Clothing levels per occupant: ``clothing_level_count`` of the occupants."""
+        return clothing_level_count(self.occupants)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON/TOML-ready dictionary of the resolved configuration."""

@@ -45,6 +45,7 @@ from bayes_home.config import (
     HomeConfig,
     OccupantSpec,
     TrainingConfig,
+    clothing_level_count,
 )
 from bayes_home.policy import (
     CONTINUE,
@@ -69,6 +70,7 @@ __all__ = [
     "StepRecord",
     "home_params",
     "make_home",
+    "pressable_buttons",
 ]
 
 # Occupant primitives (index = code); TH primitives have the SHS's codes shifted by 2.
@@ -156,7 +158,7 @@ def home_params(
     bundle the schedules. Every occupant gets the same number of levels (the most any has): one
     whose clothing does not vary repeats its one level."""
     grid = home.grid
-    n_levels = max(len(spec.clothing_levels) for spec in occupants)
+    n_levels = clothing_level_count(occupants)
     pmv = np.stack(
         [
             [
@@ -254,16 +256,23 @@ def _occupant_choice(home: HomeConfig, keys, q_activity, q_setting, t_index, h_i
                      learning):  # fmt: skip
     """The occupant's activity-level choice and TH option at grid point (t_index, h_index)."""
     key_activity, key_setting = keys
-    n_t, n_h = home.grid.n_temperatures, home.grid.n_humidities
     choice = epsilon_greedy(key_activity, q_activity, epsilon)
-    # Skipping clamped buttons, the option only presses buttons that do something.
+    pressable = pressable_buttons(home, t_index, h_index, learning)
+    return choice, epsilon_greedy(key_setting, q_setting, epsilon, pressable)
+
+
+def pressable_buttons(home: HomeConfig, t_index, h_index, learning: bool) -> jax.Array:
+    """(…, 4) bool: the buttons incT, decT, incH, decH the occupant's TH option may press at grid
+    indices ``t_index``, ``h_index`` (broadcast): all of them, or, where
+    ``home.skip_clamped_buttons`` applies (``learning`` says whether the occupant is training),
+    only those the grid's end does not clamp to no change."""
+    n_t, n_h = home.grid.n_temperatures, home.grid.n_humidities
     skip = home.skip_clamped_buttons == "always" or (
         home.skip_clamped_buttons == "frozen" and not learning
     )
-    movable = jnp.array(
-        [t_index < n_t - 1, t_index > 0, h_index < n_h - 1, h_index > 0], dtype=bool
-    ) | (not skip)
-    return choice, epsilon_greedy(key_setting, q_setting, epsilon, movable)
+    t_index, h_index = jnp.broadcast_arrays(jnp.asarray(t_index), jnp.asarray(h_index))
+    movable = jnp.stack([t_index < n_t - 1, t_index > 0, h_index < n_h - 1, h_index > 0], -1)
+    return movable | (not skip)
 
 
 def _transition(home: HomeConfig, training: TrainingConfig, key, state: HomeState, shs_action,

@@ -31,9 +31,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from bayes_home.config import ACTIVITY_LENGTH, N_ACTIVITIES, HomeConfig
-from bayes_home.home import SHS_NONE, HomeParams, make_home
-from bayes_home.occupants import TrainedOccupants, episode_metrics, make_batched_rollout
-from bayes_home.policy import SET_TH, comfort_distance
+from bayes_home.home import HomeParams, make_home, pressable_buttons
+from bayes_home.occupants import (
+    TrainedOccupants,
+    episode_metrics,
+    make_batched_rollout,
+    run_frozen,
+)
+from bayes_home.policy import SET_TH, comfort_distance, comfort_target
 
 __all__ = [
     "COMFORTABLE_SHARE",
@@ -72,18 +77,7 @@ class OccupantCheck(NamedTuple):
 
 def comfort_targets(params: HomeParams) -> jax.Array:
     """(n, C, 3, nT, nH) bool: the grid points of the least comfort penalty (the band if any)."""
-    best = params.penalty.max(axis=(-2, -1), keepdims=True)
-    return params.penalty == best
-
-
-def _run_frozen(env, max_steps: int, key, state, params: HomeParams):
-    """``(final state, records)`` of the frozen occupant from ``state`` on, without an SHS."""
-
-    def run_step(state, key_step):
-        _, state, _, _, record = env.step(key_step, state, SHS_NONE, params)
-        return state, record
-
-    return jax.lax.scan(run_step, state, jax.random.split(key, max_steps))
+    return comfort_target(params.penalty)
 
 
 @functools.cache
@@ -94,7 +88,7 @@ def _recovery_runner(home: HomeConfig):
     def from_start(key, params, occupant, clothing, activity, t_index, h_index, targets, distance):
         _, state = env.reset(key, params, occupant, clothing=clothing)
         state = state._replace(activity=activity, temperature_index=t_index, humidity_index=h_index)
-        final, records = _run_frozen(env, home.max_steps, key, state, params)
+        final, records = run_frozen(env, home.max_steps, key, state, params)
         in_activity = records.active & (records.activity == activity)
         settled = in_activity & records.valid
         first = jnp.argmax(settled)
@@ -242,13 +236,7 @@ def policy_map(trained: TrainedOccupants, clothing: int | None = None) -> np.nda
     choice = np.asarray(tables.activity[:, level, :, 0]).argmax(-1)  # (n, 3, nT, nH)
     setting = np.asarray(tables.setting[:, level])  # (n, 3, nT, nH, 4)
     n_t, n_h = setting.shape[2:4]
-    movable = np.stack(
-        np.broadcast_arrays(
-            (np.arange(n_t) < n_t - 1)[:, None], (np.arange(n_t) > 0)[:, None],
-            (np.arange(n_h) < n_h - 1)[None, :], (np.arange(n_h) > 0)[None, :],
-        ),
-        axis=-1,
-    )  # fmt: skip
-    skip = trained.config.home.skip_clamped_buttons != "never"
-    button = np.where(movable | (not skip), setting, -np.inf).argmax(-1)
+    t_index, h_index = np.meshgrid(np.arange(n_t), np.arange(n_h), indexing="ij")
+    pressable = np.asarray(pressable_buttons(trained.config.home, t_index, h_index, False))
+    button = np.where(pressable, setting, -np.inf).argmax(-1)
     return np.where(choice == SET_TH, 2 + button, choice)

@@ -24,7 +24,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from bayes_home.config import HomeConfig, SimulationConfig, TrainingConfig
-from bayes_home.home import SHS_NONE, HomeParams, StepRecord, home_params, make_home
+from bayes_home.home import (
+    SHS_NONE,
+    Home,
+    HomeParams,
+    HomeState,
+    StepRecord,
+    home_params,
+    make_home,
+)
 from bayes_home.policy import OccupantTables
 from inference.files import atomic_write
 
@@ -36,6 +44,7 @@ __all__ = [
     "make_batched_rollout",
     "make_rollout",
     "make_train_chunk",
+    "run_frozen",
     "save_occupants",
     "config_differences",
     "schedule",
@@ -213,16 +222,21 @@ def make_rollout(home: HomeConfig, training: TrainingConfig | None = None) -> Ca
 
     def rollout(key, params: HomeParams, occupant):
         key_reset, key_steps = jax.random.split(key)
-        obs, state = env.reset(key_reset, params, occupant)
-
-        def run_step(state, key_step):
-            _, state, _, _, record = env.step(key_step, state, SHS_NONE, params)
-            return state, record
-
-        _, records = jax.lax.scan(run_step, state, jax.random.split(key_steps, home.max_steps))
-        return records
+        _, state = env.reset(key_reset, params, occupant)
+        return run_frozen(env, home.max_steps, key_steps, state, params)[1]
 
     return rollout
+
+
+def run_frozen(env: Home, max_steps: int, key, state: HomeState, params: HomeParams):
+    """``(final state, records)`` of the frozen occupant from ``state`` on for ``max_steps``
+    steps without an SHS (one key per step, split from ``key``)."""
+
+    def run_step(state, key_step):
+        _, state, _, _, record = env.step(key_step, state, SHS_NONE, params)
+        return state, record
+
+    return jax.lax.scan(run_step, state, jax.random.split(key, max_steps))
 
 
 @functools.cache

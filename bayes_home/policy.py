@@ -26,6 +26,8 @@ __all__ = [
     "SET_TH",
     "Experience",
     "OccupantTables",
+    "comfort_distance",
+    "comfort_target",
     "epsilon_greedy",
     "initial_tables",
     "learn",
@@ -69,12 +71,18 @@ class Experience(NamedTuple):
     root_update: jax.Array  # bool, the stint ended (or the episode did): update the root
 
 
+def comfort_target(penalty):
+    """(…, nT, nH) bool: the grid points of the least comfort penalty (the band where the grid
+    has points inside it); ``penalty`` (…, nT, nH), NumPy or JAX."""
+    return penalty == penalty.max(axis=(-2, -1), keepdims=True)
+
+
 def comfort_distance(penalty: np.ndarray) -> np.ndarray:
-    """(…, nT, nH) grid (L1) distance from each point to the nearest point of the least comfort
-    penalty (the band, where the grid has points inside it); ``penalty`` (…, nT, nH)."""
+    """(…, nT, nH) grid (L1) distance from each point to the nearest ``comfort_target`` point;
+    ``penalty`` (…, nT, nH)."""
     penalty = np.asarray(penalty)
     n_t, n_h = penalty.shape[-2:]
-    target = penalty == penalty.max(axis=(-2, -1), keepdims=True)
+    target = comfort_target(penalty)
     t, h = np.meshgrid(np.arange(n_t), np.arange(n_h), indexing="ij")
     distance = np.abs(t[:, :, None, None] - t) + np.abs(h[:, :, None, None] - h)  # (nT,nH,nT,nH)
     masked = np.where(target[..., None, None, :, :], distance, n_t + n_h)

@@ -9,8 +9,7 @@ import math
 import sys
 from pathlib import Path
 
-from bayes_home.cli.simulate import SEED_MAX, resolve_config
-from bayes_home.config import TrainingConfig
+from bayes_home.cli.simulate import SEED_MAX, add_occupant_arguments, resolve_config
 
 DESCRIPTION = """\
 Train the occupants once per seed and measure each one alone in the home (no SHS), frozen:
@@ -71,26 +70,7 @@ def add_parser(subparsers) -> None:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    check.add_argument(
-        "--occupants",
-        nargs="+",
-        metavar="NAME",
-        help="occupants to check: the paper's letters a … e, or names from --config "
-        "(default: a b, or every occupant of --config)",
-    )
-    check.add_argument(
-        "--config", type=Path, help="TOML file with [home], [training], [[occupants]]"
-    )
-    check.add_argument(
-        "--band",
-        type=float,
-        help="comfort band d, |PMV| ≤ d, for every occupant (paper: 0.25, 0.5)",
-    )
-    check.add_argument(
-        "--training-episodes",
-        type=int,
-        help=f"training episodes per occupant (default {TrainingConfig().episodes})",
-    )
+    add_occupant_arguments(check, "check")
     check.add_argument(
         "--seeds",
         default="0",
@@ -103,12 +83,6 @@ def add_parser(subparsers) -> None:
         type=int,
         default=50,
         help="frozen episodes per occupant and seed (default 50)",
-    )
-    check.add_argument(
-        "--paper-occupants",
-        action="store_true",
-        help="the paper's occupant model: one outfit every day, reset-only training from the "
-        "optimistic start",
     )
     check.add_argument("--json", action="store_true", help="print everything as JSON only")
     check.add_argument(
@@ -254,14 +228,11 @@ def run(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
-    from bayes_home.config import paper_occupant_model
     from bayes_home.occupant_check import check_occupants
     from bayes_home.occupant_plots import save_figure
     from bayes_home.occupants import train_occupants
     from bayes_home.provenance import run_metadata, write_run_metadata
 
-    if args.paper_occupants:
-        config = paper_occupant_model(config)
     rows, figure = [], None
     with tqdm(seeds, desc="seeds", unit="seed", disable=args.no_progress, file=sys.stderr) as bar:
         for seed in bar:

@@ -287,6 +287,18 @@ def _check_out(out: Path, folders: tuple[str, ...], report: bool = False) -> Non
         check_output_file(out / "report.md", "--out")
 
 
+def _run(runner, config, args: argparse.Namespace) -> int:
+    """``runner(config, out, resume=…, progress=…, command=…)`` with the options; exit code 0."""
+    runner(
+        config,
+        args.out,
+        resume=args.resume,
+        progress=not args.no_progress,
+        command=_command_line(args),
+    )
+    return 0
+
+
 def run_exp_a_command(args: argparse.Namespace) -> int:
     """Resolve the configuration from the TOML file and the options, then run Experiment A."""
     from experiments.exp_a import DEFAULT_CONFIG, load_exp_a_config, run_exp_a
@@ -295,14 +307,7 @@ def run_exp_a_command(args: argparse.Namespace) -> int:
     config = load_exp_a_config(getattr(args, "config", None) or DEFAULT_CONFIG)
     config = config.restrict(occupant_counts=args.occupant_counts, seeds=args.seeds)
     config = _overrides(args, config)
-    run_exp_a(
-        config,
-        args.out,
-        resume=args.resume,
-        progress=not args.no_progress,
-        command=_command_line(args),
-    )
-    return 0
+    return _run(run_exp_a, config, args)
 
 
 def run_neural_command(args: argparse.Namespace) -> int:
@@ -327,14 +332,7 @@ def run_neural_command(args: argparse.Namespace) -> int:
             )
     config = config.restrict(occupant_counts=args.occupant_counts, seeds=args.seeds)
     config = _overrides(args, config)
-    run_neural_experiment(
-        config,
-        args.out,
-        resume=args.resume,
-        progress=not args.no_progress,
-        command=_command_line(args),
-    )
-    return 0
+    return _run(run_neural_experiment, config, args)
 
 
 def run_variability_command(args: argparse.Namespace) -> int:
@@ -346,14 +344,7 @@ def run_variability_command(args: argparse.Namespace) -> int:
     experiment = _overrides(args, load_exp_a_config(args.config or DEFAULT_CONFIG))
     config = VariabilityConfig(experiment, args.levels or DEFAULT_LEVELS)
     config = config.restrict(occupant_counts=args.occupant_counts, seeds=args.seeds)
-    run_variability(
-        config,
-        args.out,
-        resume=args.resume,
-        progress=not args.no_progress,
-        command=_command_line(args),
-    )
-    return 0
+    return _run(run_variability, config, args)
 
 
 def run_all_command(args: argparse.Namespace) -> int:

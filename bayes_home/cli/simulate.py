@@ -62,20 +62,39 @@ def add_parser(subparsers) -> None:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    add_occupant_arguments(parser, "simulate")
+    parser.add_argument(
+        "--episodes", type=int, default=50, help="simulated episodes per occupant (default 50)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of training and simulation")
+    parser.add_argument(
+        "--occupants-file",
+        type=Path,
+        metavar="FILE.npz",
+        help="load trained occupants from FILE if it holds this configuration; "
+        "otherwise train them and save them there",
+    )
+    parser.add_argument("--log", type=Path, metavar="FILE.csv", help="write the step log as CSV")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON only")
+    parser.add_argument(
+        "--no-progress", action="store_true", help="hide the training and simulation progress bars"
+    )
+    parser.set_defaults(run=run)
+
+
+def add_occupant_arguments(parser: argparse.ArgumentParser, verb: str) -> None:
+    """The options ``resolve_config`` reads: --occupants, --config, --band, --training-episodes
+    and --paper-occupants (``verb``: what the command does with the occupants)."""
     parser.add_argument(
         "--occupants",
         nargs="+",
         metavar="NAME",
-        help="occupants to simulate: the paper's letters a … e, or names from --config "
+        help=f"occupants to {verb}: the paper's letters a … e, or names from --config "
         "(default: a b, or every occupant of --config)",
     )
     parser.add_argument(
         "--config", type=Path, help="TOML file with [home], [training], [[occupants]]"
     )
-    parser.add_argument(
-        "--episodes", type=int, default=50, help="simulated episodes per occupant (default 50)"
-    )
-    parser.add_argument("--seed", type=int, default=0, help="seed of training and simulation")
     parser.add_argument(
         "--band",
         type=float,
@@ -87,24 +106,11 @@ def add_parser(subparsers) -> None:
         help=f"training episodes per occupant (default {TrainingConfig().episodes})",
     )
     parser.add_argument(
-        "--occupants-file",
-        type=Path,
-        metavar="FILE.npz",
-        help="load trained occupants from FILE if it holds this configuration; "
-        "otherwise train them and save them there",
-    )
-    parser.add_argument(
         "--paper-occupants",
         action="store_true",
         help="the paper's occupant model: the same clothing every day, trained from the reset "
         "point only (a frozen occupant then repeats one path and is lost off it)",
     )
-    parser.add_argument("--log", type=Path, metavar="FILE.csv", help="write the step log as CSV")
-    parser.add_argument("--json", action="store_true", help="print the summary as JSON only")
-    parser.add_argument(
-        "--no-progress", action="store_true", help="hide the training and simulation progress bars"
-    )
-    parser.set_defaults(run=run)
 
 
 def resolve_config(args: argparse.Namespace) -> SimulationConfig:
@@ -128,7 +134,7 @@ def resolve_config(args: argparse.Namespace) -> SimulationConfig:
     if args.training_episodes is not None:
         training = dataclasses.replace(training, episodes=args.training_episodes)
     config = dataclasses.replace(config, occupants=tuple(occupants), training=training)
-    return paper_occupant_model(config) if getattr(args, "paper_occupants", False) else config
+    return paper_occupant_model(config) if args.paper_occupants else config
 
 
 def _check_arguments(args: argparse.Namespace) -> None:

@@ -330,3 +330,11 @@ def test_argument_errors_are_one_line(capsys):
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "argument --seed: invalid int value: 'x'" in err
+
+
+def test_paper_occupants_gives_the_papers_occupant_model():
+    from bayes_home.config import paper_occupant_model
+
+    plain = simulate_command.resolve_config(parse(["--occupants", "a", "b"]))
+    paper = simulate_command.resolve_config(parse(["--occupants", "a", "b", "--paper-occupants"]))
+    assert paper == paper_occupant_model(plain) and paper != plain
