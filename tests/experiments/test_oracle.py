@@ -4,7 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy import stats
-from scipy.special import softmax
+from scipy.special import logsumexp, softmax
 
 from experiments.oracle import oracle_identify, oracle_preferences
 from inference.filter import FilterConfig
@@ -113,3 +113,36 @@ def test_an_unseen_occupant_or_activity_gets_the_prior(labelled_episodes):
     np.testing.assert_allclose(preferences.std[:2, 2], np.broadcast_to(prior_spread, (2, 2)))
     seen = oracle_preferences(episodes, occupants, 2, config=config)
     np.testing.assert_allclose(preferences.mean[:2, :2], seen.mean[:, :2], rtol=1e-6)
+
+
+def test_with_outfits_an_occupants_posterior_sums_over_its_levels(labelled_episodes):
+    # Four rows = two occupants × two outfits (row i·2 + c); the brute-force reference is the
+    # mixture evidence log Σ_c ½ Π_t N(x_t | μ_ic, σ_ic) per occupant, normalised.
+    episodes, _ = labelled_episodes
+    mean = np.concatenate([TRUE_MEAN, TRUE_MEAN + [1.0, 0.0]])[[0, 2, 1, 3]]
+    std = np.broadcast_to(TRUE_STD[:1], (4, 3, 2))
+    preferences = Preferences(mean=jnp.asarray(mean), std=jnp.asarray(std))
+    identified, beliefs = oracle_identify(preferences, episodes, levels_per_occupant=2)
+    readings = np.stack([np.asarray(episodes.temperature), np.asarray(episodes.humidity)], -1)
+    activity, mask = np.asarray(episodes.activity), np.asarray(episodes.mask)
+    floored = np.maximum(std, FilterConfig().std_floor)
+    per_row = np.stack(
+        [
+            np.where(
+                mask, _log_density(readings, mean[r][activity], floored[r][activity]), 0.0
+            ).sum(-1)
+            for r in range(4)
+        ],
+        -1,
+    )
+    log_evidence = logsumexp(per_row.reshape(N_EPISODES, 2, 2), axis=-1) + np.log(0.5)
+    np.testing.assert_array_equal(identified, log_evidence.argmax(1))
+    # float32 filter against float64 sums of ~20 log densities: 1e-4 absolute on probabilities.
+    np.testing.assert_allclose(beliefs[:, -1], softmax(log_evidence, axis=1), atol=1e-4)
+    assert beliefs.shape == (N_EPISODES, N_STEPS, 2)
+    np.testing.assert_allclose(beliefs.sum(-1), 1.0, atol=1e-5)  # float32 probabilities
+
+
+def _log_density(readings, mean, std):
+    """Sum over T and H of the Gaussian log densities, per step."""
+    return stats.norm.logpdf(readings, mean, std).sum(-1)
