@@ -1,0 +1,168 @@
+"""The home as a Gymnasium environment: ``gymnasium.make("bayes_home/SmartHome-v0", ...)``.
+
+One environment is one home; the agent is its smart home system. It runs the jitted functional
+environment (``bayes_home.envs.functional``) one step per call. Seeding: ``reset(seed=s)`` seeds
+the environment's NumPy generator, which gives the JAX key of the episode; every later step and
+every ``reset()`` without a seed splits that key, so a seeded reset fixes everything after it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import jax
+import numpy as np
+
+from bayes_home.config import OccupantSpec
+from bayes_home.envs.functional import EnvState, make_functional_env
+from bayes_home.envs.household import household, household_config
+from bayes_home.occupants import TrainedOccupants
+
+__all__ = ["SmartHomeEnv", "build_household", "key_from_generator", "numpy_info"]
+
+
+def key_from_generator(generator: np.random.Generator) -> jax.Array:
+    """A JAX key drawn from a seeded NumPy generator (how a Gymnasium seed becomes a JAX key)."""
+    return jax.random.key(int(generator.integers(0, 2**31 - 1)))
+
+
+def numpy_info(info: dict[str, Any]) -> dict[str, Any]:
+    """An info dict of JAX scalars as NumPy/Python values: integers and flags as ``int``/``bool``,
+    readings and rewards as ``float``."""
+    values = jax.device_get(info)
+    return {name: value.item() for name, value in values.items()}
+
+
+def build_household(
+    trained: TrainedOccupants | None,
+    occupants: Sequence[str | OccupantSpec] | None,
+    band: float | None,
+    clothing_spread: float | None,
+    training_episodes: int,
+    occupant_seed: int,
+    occupants_file: str | Path | None,
+) -> TrainedOccupants:
+    """The frozen household of an environment: ``trained`` as given, or the occupants described
+    by the other arguments (``household_config``), trained once (``household``)."""
+    if trained is not None:
+        described = {"occupants": occupants, "band": band, "clothing_spread": clothing_spread}
+        given = [name for name, value in described.items() if value is not None]
+        if given:
+            raise ValueError(
+                f"{', '.join(given)} given with trained occupants: pass either trained "
+                "(the household as trained) or the household to train"
+            )
+        return trained
+    config = household_config(
+        ("a", "b") if occupants is None else occupants, band, clothing_spread, training_episodes
+    )
+    return household(config, occupant_seed, occupants_file)
+
+
+class SmartHomeEnv(gymnasium.Env):
+    """A home with one occupant of a household at a time; the agent is its SHS.
+
+    Observation ``MultiDiscrete([3, nT, nH, 7])``: activity, T grid index, H grid index, what the
+    occupant did last (``OCCUPANT_ACTIONS`` index, 6 at the episode's start); never who is home.
+    Action ``Discrete(5)``: incT, decT, incH, decH, none (applied before the occupant acts).
+    Reward ``reward="imitation"`` (the paper's SHS reward: 0 when the agent pressed what the
+    occupant pressed, else −1) or ``"occupant"`` (the occupant's own reward). ``info`` holds the
+    true occupant index and clothing level (for scoring), both rewards and the TH in °C / %RH.
+    An episode terminates when the occupant has done all three activities and is truncated by
+    the home's timer (140 steps). ``reset(options={"occupant": i})`` puts occupant ``i`` (index
+    or name) at home; otherwise one is drawn uniformly at every reset.
+
+    The household: ``occupants`` (paper letters and/or ``OccupantSpec``; default ``("a", "b")``),
+    ``band`` (comfort band d), ``clothing_spread`` (day-to-day variability, clo),
+    ``training_episodes`` and ``occupant_seed`` of their training, ``occupants_file`` to keep
+    the trained occupants; or ``trained`` occupants (``train_occupants``) as they are.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        occupants: Sequence[str | OccupantSpec] | None = None,
+        band: float | None = None,
+        clothing_spread: float | None = None,
+        reward: str = "imitation",
+        training_episodes: int = 350,
+        occupant_seed: int = 0,
+        occupants_file: str | Path | None = None,
+        trained: TrainedOccupants | None = None,
+    ):
+        self.household = build_household(
+            trained, occupants, band, clothing_spread, training_episodes, occupant_seed,
+            occupants_file,
+        )  # fmt: skip
+        self.reward_kind = reward
+        self.functional = make_functional_env(self.household, reward)
+        self.params = self.functional.default_params
+        self.action_space = self.functional.action_space()
+        self.observation_space = self.functional.observation_space()
+        self.occupant_names = self.household.names
+        self._reset = jax.jit(
+            lambda key, params: self._with_info(*self.functional.reset(key, params))
+        )
+        self._reset_occupant = jax.jit(
+            lambda key, params, occupant: self._with_info(
+                *self.functional.reset_occupant(key, params, occupant)
+            )
+        )
+        self._step = jax.jit(self.functional.step_env)
+        self._key: jax.Array | None = None
+        self._state: EnvState | None = None
+
+    def _with_info(self, observation, state):
+        return observation, state, self.functional.reset_info(state)
+
+    def _occupant_index(self, occupant) -> int:
+        if isinstance(occupant, str) and occupant in self.occupant_names:
+            return self.occupant_names.index(occupant)
+        if isinstance(occupant, int | np.integer) and 0 <= occupant < len(self.occupant_names):
+            return int(occupant)
+        raise ValueError(
+            f"options['occupant'] = {occupant!r} is not allowed: an occupant of the household, "
+            f"by name {list(self.occupant_names)} or index 0 … {len(self.occupant_names) - 1}"
+        )
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if seed is not None or self._key is None:
+            self._key = key_from_generator(self.np_random)
+        self._key, key_reset = jax.random.split(self._key)
+        options = {} if options is None else options
+        unknown = sorted(set(options) - {"occupant"})
+        if unknown:
+            raise ValueError(f"options: unknown key(s) {unknown}; allowed: ['occupant']")
+        if "occupant" in options:
+            occupant = self._occupant_index(options["occupant"])
+            observation, self._state, info = self._reset_occupant(key_reset, self.params, occupant)
+        else:
+            observation, self._state, info = self._reset(key_reset, self.params)
+        return np.array(observation), numpy_info(info)
+
+    def step(self, action):
+        if self._state is None:
+            raise RuntimeError("step() before reset(): call reset() to start an episode")
+        if not self.action_space.contains(action):
+            raise ValueError(
+                f"action = {action!r} is not allowed: 0 … 4 (incT, decT, incH, decH, none)"
+            )
+        self._key, key_step = jax.random.split(self._key)
+        observation, self._state, reward, terminated, truncated, info = self._step(
+            key_step, self._state, action, self.params
+        )
+        observation, reward, terminated, truncated = jax.device_get(
+            (observation, reward, terminated, truncated)
+        )
+        return (
+            np.array(observation),
+            float(reward),
+            bool(terminated),
+            bool(truncated),
+            numpy_info(info),
+        )

@@ -1,0 +1,218 @@
+"""Many homes as one Gymnasium vector environment, backed by the jitted, vmapped functional home.
+
+``gymnasium.make_vec("bayes_home/SmartHome-v0", num_envs=N, ...)`` builds it (or construct
+``SmartHomeVectorEnv`` directly). Each step is one compiled call for all N homes. Autoreset
+follows Gymnasium ≥ 1.0 (``metadata["autoreset_mode"]``): ``NEXT_STEP`` (the default: the step
+after a home's episode ends resets it, ignoring its action, with reward 0) or ``SAME_STEP``
+(a home is reset in the step that ends its episode; ``info["final_obs"]`` and
+``info["final_info"]`` hold that step's observation and info). Home i seeded with ``seed + i``
+behaves exactly as a ``SmartHomeEnv`` reset with that seed (and without one after each episode).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import gymnasium
+import jax
+import jax.numpy as jnp
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from bayes_home.config import OccupantSpec
+from bayes_home.envs.functional import (
+    RESET_INFO_NAMES,
+    EnvState,
+    FunctionalEnv,
+    make_functional_env,
+)
+from bayes_home.envs.gym_env import build_household, key_from_generator
+from bayes_home.occupants import TrainedOccupants
+
+__all__ = ["AUTORESET_MODES", "SmartHomeVectorEnv", "VectorStep"]
+
+AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+
+
+def _select(flag, when_true, when_false):
+    """Per home: ``when_true`` where ``flag``, else ``when_false`` (pytrees of one structure)."""
+    return jax.tree.map(lambda a, b: jnp.where(flag, a, b), when_true, when_false)
+
+
+class VectorStep(NamedTuple):
+    """One home's step in the vector environment."""
+
+    key: jax.Array  # the home's key after the step
+    state: EnvState
+    needs_reset: jax.Array  # bool, NEXT_STEP: the episode ended, the next step resets the home
+    reset: jax.Array  # bool, the home was reset in this step
+    observation: jax.Array
+    reward: jax.Array
+    terminated: jax.Array
+    truncated: jax.Array
+    info: dict  # the step's info or, for a home just reset, the reset's
+    final: tuple  # the (observation, info) of the step itself, before any reset (SAME_STEP)
+
+
+def _make_step(env: FunctionalEnv, mode: AutoresetMode):
+    """One home's step with autoreset ``mode``: ``(key, state, needs_reset, action, params) ->
+    VectorStep``."""
+
+    def step(key, state, needs_reset, action, params):
+        key, key_step = jax.random.split(key)
+        observation, stepped, reward, terminated, truncated, info = env.step_env(
+            key_step, state, action, params
+        )
+        if mode == AutoresetMode.NEXT_STEP:  # a home that ended last step resets instead
+            reset = needs_reset
+            key_reset = key_step
+        else:  # SAME_STEP: a home that ends now resets now, with the key its next reset() takes
+            reset = terminated | truncated
+            key_after, key_reset = jax.random.split(key)
+            key = jnp.where(reset, key_after, key)
+        reset_observation, reset_state = env.reset(key_reset, params)
+        reset_info = env.reset_info(reset_state)
+        final = (observation, info)
+        info = {
+            name: jnp.where(reset, reset_info.get(name, 0), value) for name, value in info.items()
+        }
+        state = _select(reset, reset_state, stepped)
+        observation = jnp.where(reset, reset_observation, observation)
+        if mode == AutoresetMode.NEXT_STEP:
+            reward = jnp.where(reset, 0.0, reward)
+            terminated, truncated = terminated & ~reset, truncated & ~reset
+            needs_reset = terminated | truncated
+        return VectorStep(
+            key, state, needs_reset, reset, observation, reward, terminated, truncated, info, final
+        )
+
+    return step
+
+
+class SmartHomeVectorEnv(gymnasium.vector.VectorEnv):
+    """``num_envs`` homes of one household, stepped together; the agent is every home's SHS.
+
+    Spaces, rewards, info and the household's arguments are those of ``SmartHomeEnv``, batched:
+    observations ``(num_envs, 4)`` int32, actions ``(num_envs,)`` in 0 … 4.
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        occupants: Sequence[str | OccupantSpec] | None = None,
+        band: float | None = None,
+        clothing_spread: float | None = None,
+        reward: str = "imitation",
+        training_episodes: int = 350,
+        occupant_seed: int = 0,
+        occupants_file: str | Path | None = None,
+        trained: TrainedOccupants | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+    ):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ValueError(f"num_envs = {num_envs!r} is not allowed: a whole number ≥ 1")
+        allowed = {mode.value: mode for mode in AUTORESET_MODES} | {m: m for m in AUTORESET_MODES}
+        if autoreset_mode not in allowed:
+            raise ValueError(
+                f"autoreset_mode = {autoreset_mode!r} is not allowed: one of "
+                f"{[mode.value for mode in AUTORESET_MODES]} (AutoresetMode.NEXT_STEP, SAME_STEP)"
+            )
+        self.household = build_household(
+            trained, occupants, band, clothing_spread, training_episodes, occupant_seed,
+            occupants_file,
+        )  # fmt: skip
+        self.num_envs = int(num_envs)
+        self.autoreset_mode = allowed[autoreset_mode]
+        self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": []}
+        self.functional = make_functional_env(self.household, reward)
+        self.params = self.functional.default_params
+        self.occupant_names = self.household.names
+        self.single_action_space = self.functional.action_space()
+        self.single_observation_space = self.functional.observation_space()
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        env = self.functional
+
+        def reset_all(keys, params):
+            def reset_one(key):
+                key, key_reset = jax.random.split(key)
+                observation, state = env.reset(key_reset, params)
+                return key, state, observation, env.reset_info(state)
+
+            return jax.vmap(reset_one)(keys)
+
+        self._reset_all = jax.jit(reset_all)
+        self._step_all = jax.jit(jax.vmap(_make_step(env, self.autoreset_mode), (0, 0, 0, 0, None)))
+        self._keys = self._states = self._needs_reset = None
+
+    def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None):
+        """Reset every home; ``seed`` an int (home i gets ``seed + i``) or one seed per home."""
+        if options:
+            raise ValueError(f"options = {options!r} is not allowed: none (every home resets)")
+        if seed is None:
+            seeds = None
+        elif isinstance(seed, int | np.integer):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(
+                    f"seed = {seed!r} is not allowed: one seed per home ({self.num_envs})"
+                )
+        if seeds is not None:
+            super().reset(seed=seeds[0])
+            generators = [np.random.default_rng(np.random.SeedSequence(s)) for s in seeds]
+            self._keys = jnp.stack([key_from_generator(g) for g in generators])
+        elif self._keys is None:
+            self._keys = jnp.stack(
+                [key_from_generator(self.np_random) for _ in range(self.num_envs)]
+            )
+        self._keys, self._states, observations, info = self._reset_all(self._keys, self.params)
+        self._needs_reset = jnp.zeros(self.num_envs, bool)
+        everyone = np.ones(self.num_envs, bool)
+        return np.array(observations), self._host_info(jax.device_get(info), everyone, everyone)
+
+    def step(self, actions):
+        if self._states is None:
+            raise RuntimeError("step() before reset(): call reset() to start the episodes")
+        actions = np.asarray(actions)
+        if not self.action_space.contains(actions.astype(self.action_space.dtype, copy=False)) or (
+            actions.shape != (self.num_envs,) or not np.issubdtype(actions.dtype, np.integer)
+        ):
+            raise ValueError(
+                f"actions = {actions!r} is not allowed: {self.num_envs} whole numbers in 0 … 4 "
+                "(incT, decT, incH, decH, none), one per home"
+            )
+        outcome = self._step_all(self._keys, self._states, self._needs_reset, actions, self.params)
+        self._keys, self._states, self._needs_reset = (
+            outcome.key,
+            outcome.state,
+            outcome.needs_reset,
+        )
+        outcome = jax.device_get(outcome._replace(key=None, state=None))
+        everyone = np.ones(self.num_envs, bool)
+        info = self._host_info(outcome.info, everyone, ~outcome.reset)
+        ended = outcome.terminated | outcome.truncated
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
+            final_observation, final_info = outcome.final
+            final = np.full(self.num_envs, None, dtype=object)
+            for i in np.flatnonzero(ended):
+                final[i] = final_observation[i].copy()
+            info |= {"final_obs": final, "_final_obs": ended.copy()}
+            info |= {"final_info": self._host_info(final_info, ended, ended), "_final_info": ended}
+        return outcome.observation, outcome.reward, outcome.terminated, outcome.truncated, info
+
+    def _host_info(self, info: dict, reset_names_for, step_names_for) -> dict[str, Any]:
+        """Gymnasium's vector info: per name an array over homes and ``_name``, the homes that
+        have it: ``reset_names_for`` for the names of a reset's info (``RESET_INFO_NAMES``),
+        ``step_names_for`` for the others; a name no home has is left out."""
+        host = {}
+        for name, values in info.items():
+            has = (reset_names_for if name in RESET_INFO_NAMES else step_names_for).copy()
+            if has.any():
+                host[name] = np.where(has, values, 0).astype(values.dtype)
+                host[f"_{name}"] = has
+        return host
