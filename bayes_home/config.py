@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from bayes_home.comfort import ISO_7730_LIMITS
+from models import ReadingGrid
 from models.preferences import N_ACTIVITIES
 
 # SPEC §3: metabolic rate (met) of activities 0, 1, 2 for the paper's occupants (Experiment A).
@@ -120,6 +121,14 @@ class GridConfig:
     @property
     def n_humidities(self) -> int:
         return int(round((self.humidity_max - self.humidity_min) / self.humidity_step)) + 1
+
+    def reading_grid(self) -> ReadingGrid:
+        """The grid the home's readings lie on, for the likelihoods of ``models.grid``."""
+        return ReadingGrid(
+            low=(self.temperature_min, self.humidity_min),
+            high=(self.temperature_max, self.humidity_max),
+            step=(self.temperature_step, self.humidity_step),
+        )
 
     @property
     def temperatures(self) -> np.ndarray:

@@ -218,12 +218,12 @@ def _observe(config: PoshsConfig, pool: PoolState, episode: PoshsEpisode, step: 
 
 def _novelty(config: PoshsConfig, pool: PoolState, belief: BeliefState, record, valid) -> _Novelty:
     """Both new-occupant rules on the episode against the known entries."""
-    preferences = moments_to_preferences(belief.moments, config.filter.std_floor)
+    preferences = moments_to_preferences(belief.moments, config.filter.floor)
     counts = belief.moments.count
     known = Preferences(pool.mean, pool.std)
     jsd = jsd_rule(
         preferences, counts, known, config.tau, active=pool.active,
-        combine=config.combine, amplification=config.amplification,
+        combine=config.combine, amplification=config.amplification, grid=config.filter.grid,
     )  # fmt: skip
     bayes = bayes_rule(
         record.activity, record.temperature, record.humidity, valid, known,
@@ -333,7 +333,11 @@ def _exploration(config: PoshsConfig, index, train_episodes: int):
 
 
 def make_poshs(config: PoshsConfig, home: HomeConfig) -> Shs:
-    """The POSHS as an SHS (``bayes_home.shs``): its state is the pool (``PoolState``)."""
+    """The POSHS as an SHS (``bayes_home.shs``): its state is the pool (``PoolState``).
+
+    With ``config.readings == "grid"`` its filter reads the home's grid (``PoshsConfig.for_home``).
+    """
+    config = config.for_home(home)
     bind = functools.partial
     return Shs(
         init=lambda key: init_pool(config, home),

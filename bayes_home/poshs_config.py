@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
-from bayes_home.config import reject
+from bayes_home.config import HomeConfig, reject
 from inference.filter import FilterConfig
 from inference.novelty import TAU_TWO_OCCUPANTS
 from models.preferences import REPRESENTATIONS
 
-__all__ = ["RULES", "PoshsConfig"]
+__all__ = ["READINGS", "RULES", "PoshsConfig"]
 
 RULES = ("jsd", "bayes")
+READINGS = ("grid", "continuous")
 
 
 @dataclass(frozen=True)
@@ -54,6 +56,10 @@ class PoshsConfig:
     # [choice] Whether the test phase goes on learning (pool and Q updates). Off: the test
     # measures the POSHS as trained, and no test episode can create an unmapped pool entry.
     learn_at_test: bool = False
+    # [choice] How the belief, the new-occupant rules and Algorithm 1 read the home's TH: "grid"
+    # (each reading is a point of the home's grid, scored by the probability of its cell; no std
+    # floor needed) or "continuous" (Gaussian densities, the paper). ``filter.grid``, if set, wins.
+    readings: str = "grid"
     filter: FilterConfig = field(default_factory=FilterConfig)
 
     def __post_init__(self) -> None:
@@ -87,6 +93,15 @@ class PoshsConfig:
             fail("action_margin", "a difference of probabilities in [−1, 1] (−1: no check)")
         if not 0 <= self.moving_average <= 1:
             fail("moving_average", "a weight in [0, 1]")
+        if self.readings not in READINGS:
+            fail("readings", f"one of {READINGS}")
+
+    def for_home(self, home: HomeConfig) -> PoshsConfig:
+        """These settings with the filter reading ``home``'s grid when ``readings == "grid"``."""
+        if self.readings == "continuous" or self.filter.grid is not None:
+            return self
+        grid = home.grid.reading_grid()
+        return dataclasses.replace(self, filter=dataclasses.replace(self.filter, grid=grid))
 
     @property
     def n_activities(self) -> int:

@@ -49,7 +49,7 @@ def oracle_preferences(
         moments = moments_from_observations(
             episodes.activity, episodes.temperature, episodes.humidity, valid, n_activities
         )
-        return moments.count, moments_to_preferences(moments, config.std_floor)
+        return moments.count, moments_to_preferences(moments, config.floor)
 
     count, fitted = jax.vmap(fit_one)(jnp.arange(n_occupants))
     seen = (count > 0)[..., None]

@@ -61,7 +61,7 @@ def _novelty_scores(pool, poshs: PoshsConfig, episode, active):
     """(JSD score, Bayes score) of one episode against the pool slots in ``active``."""
     activity, temperature, humidity, valid = episode
     moments = moments_from_observations(activity, temperature, humidity, valid, poshs.n_activities)
-    episode_preferences = moments_to_preferences(moments, poshs.filter.std_floor)
+    episode_preferences = moments_to_preferences(moments, poshs.filter.floor)
     known = Preferences(pool.mean, pool.std)
     jsd = jsd_rule(
         episode_preferences,
@@ -71,6 +71,7 @@ def _novelty_scores(pool, poshs: PoshsConfig, episode, active):
         active=active,
         combine=poshs.combine,
         amplification=poshs.amplification,
+        grid=poshs.filter.grid,
     )
     bayes = bayes_rule(
         activity,
@@ -150,6 +151,7 @@ def run_poshs_cell(
 ) -> PoshsUnitResult:
     """The POSHS on every seed at once (``occupants``: the N frozen occupants of each seed)."""
     n = len(occupants[0].config.occupants)
+    poshs = poshs.for_home(occupants[0].config.home)  # the filter the POSHS itself uses
     result = run_shs_on_seeds(
         run_poshs, "poshs", settings, poshs, train_episodes, test_episodes, occupants
     )

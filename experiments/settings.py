@@ -34,7 +34,6 @@ from models import PreferencePrior
 
 __all__ = [
     "OCCUPANT_MODELS",
-    "POSHS_STD_FLOOR",
     "check_clothing_spread",
     "check_counts",
     "check_experiment",
@@ -53,16 +52,14 @@ __all__ = [
     "restricted_counts",
 ]
 
-# [choice] (°C, %RH): half of the 5 %RH grid step for humidity; see configs/exp_a.toml.
-POSHS_STD_FLOOR = (0.5, 2.5)
 # The occupant models of ``occupant_model``: bayes_home's (SPEC §3 [revised]) and the paper's.
 OCCUPANT_MODELS = ("default", "paper")
 _OCCUPANT_KEYS = ("occupant_model", "clothing_spread")  # the top-level keys every config shares
 
 
 def experiment_poshs_config() -> PoshsConfig:
-    """The POSHS of every experiment: the library defaults with the humidity floor above."""
-    return PoshsConfig(filter=FilterConfig(std_floor=POSHS_STD_FLOOR))
+    """The POSHS of every experiment: the library defaults (readings on the home's grid)."""
+    return PoshsConfig()
 
 
 def poshs_config_from_table(table: dict[str, Any]) -> PoshsConfig:

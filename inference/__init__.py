@@ -6,6 +6,7 @@ from inference.divergences import (
     DIVERGENCE_METHODS,
     jsd_algorithm1,
     jsd_gaussian,
+    jsd_on_grid,
     ks_two_sample,
     preference_divergence,
 )
@@ -86,6 +87,7 @@ __all__ = [
     "init_moments",
     "jsd_algorithm1",
     "jsd_gaussian",
+    "jsd_on_grid",
     "jsd_rule",
     "ks_rule",
     "ks_two_sample",

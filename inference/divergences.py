@@ -1,6 +1,11 @@
 """Divergences between preferences: the paper's discretised Jensen-Shannon (Algorithm 1), the
 exact Gaussian JS divergence by quadrature, and the two-sample Kolmogorov-Smirnov test.
 
+Algorithm 1 discretises both densities on a fine grid of its own. When the readings themselves
+lie on a grid (the home's), ``jsd_on_grid`` uses that grid instead: the two distributions of a
+reading (each grid point's cell probability) are compared, so two preferences are as different
+as the readings they produce. A std of 0 is then a point mass on one cell, not a degenerate grid.
+
 All functions are elementwise over broadcastable parameter arrays, pure JAX, natural log.
 """
 
@@ -8,17 +13,19 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 from jax.scipy.special import logsumexp
 from jax.scipy.stats import norm
 
-from models import Preferences
+from models import Preferences, ReadingGrid, discretised_normal_log_prob
 
 __all__ = [
     "COMBINE_METHODS",
     "DIVERGENCE_METHODS",
     "jsd_algorithm1",
     "jsd_gaussian",
+    "jsd_on_grid",
     "ks_two_sample",
     "preference_divergence",
 ]
@@ -91,6 +98,21 @@ def jsd_algorithm1(
     return amplification * jnp.sqrt(divergence)
 
 
+def jsd_on_grid(
+    mean_a, std_a, mean_b, std_b, *, low: float, high: float, step: float,
+    amplification: float = 1.0,
+) -> Array:  # fmt: skip
+    """Algorithm 1 on the readings' grid ``low, low + step, …, high``: ``amplification *
+    sqrt(JS(p_a, p_b))`` with ``p`` the probability of each grid point's cell under each Gaussian
+    (ends censored, ``models.grid``; each sums to 1). Broadcasts over its parameter arrays."""
+    arguments = [x[..., None] for x in _broadcast(mean_a, std_a, mean_b, std_b)]
+    points = jnp.asarray(low + step * np.arange(round((high - low) / step) + 1), float)
+    log_a = discretised_normal_log_prob(points, *arguments[:2], low, high, step)
+    log_b = discretised_normal_log_prob(points, *arguments[2:], low, high, step)
+    divergence = jnp.clip(_mixture_divergence(log_a, log_b).sum(-1), 0.0, jnp.log(2.0))
+    return amplification * jnp.sqrt(divergence)
+
+
 @partial(jax.jit, static_argnames=("n_points",))
 def jsd_gaussian(mean_a, std_a, mean_b, std_b, *, n_points: int = QUADRATURE_SIZE) -> Array:
     """Jensen-Shannon divergence (natural log, in [0, ln 2]) of two Gaussians, by quadrature.
@@ -145,7 +167,7 @@ def ks_two_sample(
     return statistic, _kolmogorov_survival(jnp.sqrt(effective) * statistic)
 
 
-@partial(jax.jit, static_argnames=("method", "combine"))
+@partial(jax.jit, static_argnames=("method", "combine", "grid"))
 def preference_divergence(
     episode_preferences: Preferences,
     stored_preferences: Preferences,
@@ -154,13 +176,15 @@ def preference_divergence(
     method: str = "algorithm1",
     combine: str = "mean",
     amplification: float = 1.0,
+    grid: ReadingGrid | None = None,
 ) -> Array:
     """One divergence between an episode's preferences and stored ones.
 
     Shapes: episode (n_activities, 2), stored (..., n_activities, 2) (e.g. a whole pool),
     ``counts`` (n_activities,) valid observations of the episode. Each (activity, variable) pair is
     compared by ``method``: ``"algorithm1"`` (paper) or ``"gaussian"`` (the exact JS, square root,
-    times ``amplification``, i.e. Algorithm 1 without discretisation). The values are combined by
+    times ``amplification``, i.e. Algorithm 1 without discretisation); with ``grid`` (readings on
+    a grid) ``"algorithm1"`` is ``jsd_on_grid`` on it. The values are combined by
     ``combine`` (``"mean"`` or ``"max"``) over the activities with at least one valid observation;
     activities without any are excluded, and with none at all the result is ``inf``.
     Returns shape (...,).
@@ -175,7 +199,21 @@ def preference_divergence(
         stored_preferences.mean,
         stored_preferences.std,
     )
-    if method == "algorithm1":
+    if method == "algorithm1" and grid is not None:
+        cells = jnp.stack(
+            [
+                jsd_on_grid(
+                    *(x[..., v] for x in arguments),
+                    low=grid.low[v],
+                    high=grid.high[v],
+                    step=grid.step[v],
+                    amplification=amplification,
+                )  # fmt: skip
+                for v in range(2)
+            ],
+            axis=-1,
+        )
+    elif method == "algorithm1":
         cells = jsd_algorithm1(*arguments, amplification=amplification)
     else:
         cells = amplification * jnp.sqrt(jsd_gaussian(*arguments))

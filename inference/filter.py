@@ -14,6 +14,12 @@ Two likelihoods, chosen by the static ``FilterConfig.likelihood``:
   the occupant's marginal likelihood of the episode, so the belief is the exact posterior of ``z``
   given the episode so far, with the preferences integrated out.
 
+Readings on a grid (``FilterConfig.grid``, the home's 1 °C and 5 %RH steps) are scored by the
+probability of their grid cell (``models.grid``) instead of a density: the plug-in's Gaussian and
+the conjugate's Student-t predictive integrated over the cell. The conjugate variant then updates
+each NIG with the grid readings as if they were exact values (a grid reading is not conjugate to
+the NIG); its evidence is the product of the discretised predictives, with no closed form.
+
 The episode's running moments (the paper's mu_e, sigma_e) travel in the state; the conjugate
 likelihood needs them and end-of-episode rules read them.
 """
@@ -43,6 +49,7 @@ from models import (
     NormalInverseGamma,
     PreferencePrior,
     Preferences,
+    ReadingGrid,
     activity_index,
     floor_std,
     nig_log_predictive,
@@ -72,26 +79,46 @@ class FilterConfig:
     """Static filter settings.
 
     - ``likelihood``: ``"plugin"`` (paper, default) or ``"conjugate"``.
-    - ``std_floor``: (degC, %RH) floor enforced on every pool std before use.
+    - ``grid``: the grid the readings lie on (their cells' probabilities are the likelihood), or
+      None for continuous readings (densities, the paper).
+    - ``std_floor``: (degC, %RH) floor enforced on every pool std before use; None = the
+      likelihood's own (``floor``): ``STD_FLOOR`` for continuous readings, none (0) on a grid,
+      where a std of 0 is a proper point mass on one cell.
     - ``pseudo_count``: conjugate only, how many observations a pool entry is worth.
     - ``prior``: conjugate only, the NIG prior is ``prior.nig()``; also the fresh-occupant prior of
       the Bayesian new-occupant rule.
     """
 
     likelihood: str = "plugin"
-    std_floor: tuple[float, float] = STD_FLOOR
+    grid: ReadingGrid | None = None
+    std_floor: tuple[float, float] | None = None
     pseudo_count: float = PSEUDO_COUNT
     prior: PreferencePrior = field(default_factory=PreferencePrior)
 
     def __post_init__(self) -> None:
         if self.likelihood not in LIKELIHOODS:
             raise ValueError(f"likelihood={self.likelihood!r}: allowed {LIKELIHOODS}")
-        floor = tuple(float(f) for f in self.std_floor)
-        object.__setattr__(self, "std_floor", floor)  # hashable: configs are static jit args
-        if len(floor) != 2 or not all(np.isfinite(f) and f > 0 for f in floor):
-            raise ValueError(f"std_floor={self.std_floor!r}: expected two finite floats > 0")
+        if self.grid is not None and not isinstance(self.grid, ReadingGrid):
+            raise ValueError(f"grid={self.grid!r}: expected a ReadingGrid or None (continuous)")
+        if self.std_floor is not None:
+            floor = tuple(float(f) for f in self.std_floor)
+            object.__setattr__(self, "std_floor", floor)  # hashable: configs are static jit args
+            lowest = "≥ 0" if self.grid is not None else "> 0 (continuous readings)"
+            if len(floor) != 2 or not all(
+                np.isfinite(f) and (f >= 0 if self.grid is not None else f > 0) for f in floor
+            ):
+                raise ValueError(
+                    f"std_floor={self.std_floor!r}: expected two finite floats {lowest}"
+                )
         if not (np.isfinite(self.pseudo_count) and self.pseudo_count > 0):
             raise ValueError(f"pseudo_count={self.pseudo_count!r}: must be a finite float > 0")
+
+    @property
+    def floor(self) -> tuple[float, float]:
+        """The std floor in use (degC, %RH): ``std_floor``, or the likelihood's own if None."""
+        if self.std_floor is not None:
+            return self.std_floor
+        return STD_FLOOR if self.grid is None else (0.0, 0.0)
 
 
 class FilterParams(NamedTuple):
@@ -114,7 +141,7 @@ class BeliefState(NamedTuple):
 def filter_params(preferences: Preferences, config: FilterConfig = FilterConfig()) -> FilterParams:
     """Filter parameters from pool preferences of shape (n_occupants, n_activities, 2)."""
     floored = Preferences(
-        mean=jnp.asarray(preferences.mean), std=floor_std(preferences.std, config.std_floor)
+        mean=jnp.asarray(preferences.mean), std=floor_std(preferences.std, config.floor)
     )
     nig = nig_from_preferences(floored, config.prior.nig(), config.pseudo_count)
     return FilterParams(preferences=floored, nig=nig)
@@ -146,7 +173,7 @@ def _step_log_likelihood(
     """Log-likelihood (n_occupants,) of one observation given the episode so far."""
     if config.likelihood == "plugin":
         return observation_log_likelihood(
-            params.preferences, activity, temperature, humidity, valid
+            params.preferences, activity, temperature, humidity, valid, config.grid
         )
     row = activity_index(activity, moments.count.shape[0])
     occupant_nig = NormalInverseGamma(*(part[:, row] for part in params.nig))
@@ -154,7 +181,7 @@ def _step_log_likelihood(
         occupant_nig, moments.count[row], moments.mean[row], moments.sum_squares[row]
     )
     reading = jnp.stack([temperature, humidity])
-    return nig_log_predictive(posterior, jnp.where(valid, reading, 0.0)).sum(-1)
+    return nig_log_predictive(posterior, jnp.where(valid, reading, 0.0), config.grid).sum(-1)
 
 
 def update_belief(
@@ -210,6 +237,32 @@ def filter_episode(
     return jax.lax.scan(step, state, (activity, temperature, humidity, valid))
 
 
+def _sequential_log_evidence(
+    params: FilterParams,
+    activity: Array,
+    temperature: Array,
+    humidity: Array,
+    valid: Array,
+    config: FilterConfig,
+    n_activities: int,
+) -> Array:
+    """Sum over the episode of each step's log-likelihood given the steps before it, (n_occ,)."""
+
+    def step(carry, observation):
+        moments, total = carry
+        activity_t, temperature_t, humidity_t, valid_t = observation
+        valid_t = valid_t & jnp.isfinite(temperature_t) & jnp.isfinite(humidity_t)
+        log_likelihood = _step_log_likelihood(moments, params, *observation[:3], valid_t, config)
+        total = total + jnp.where(valid_t, log_likelihood, 0.0)
+        moments = update_moments(moments, activity_t, temperature_t, humidity_t, valid_t)
+        return (moments, total), None
+
+    n_occupants = params.nig.loc.shape[0]
+    start = (init_moments(n_activities), jnp.zeros((n_occupants,), params.nig.loc.dtype))
+    (_, total), _ = jax.lax.scan(step, start, (activity, temperature, humidity, valid))
+    return total
+
+
 @partial(jax.jit, static_argnames=("config",))
 def episode_log_evidence(
     params: FilterParams,
@@ -221,15 +274,21 @@ def episode_log_evidence(
 ) -> Array:
     """Log marginal likelihood of a whole episode under each occupant, shape (n_occupants,).
 
-    Plug-in: the sum of Gaussian log densities. Conjugate: the closed-form NIG marginal
-    likelihood of the episode's statistics, equal to the sum of the filter's sequential Student-t
-    predictives. ``log_prior + evidence``, normalised, is the filter's final belief.
+    Plug-in: the sum of Gaussian log densities (or cell log probabilities on a grid).
+    Conjugate: the closed-form NIG marginal likelihood of the episode's statistics, equal to the
+    sum of the filter's sequential Student-t predictives; on a grid, that sum of discretised
+    predictives itself (no closed form). ``log_prior + evidence``, normalised, is the filter's
+    final belief.
     """
     if config.likelihood == "plugin":
         return observation_log_likelihood(
-            params.preferences, activity, temperature, humidity, valid
+            params.preferences, activity, temperature, humidity, valid, config.grid
         )
     n_activities = params.preferences.mean.shape[1]
+    if config.grid is not None:
+        return _sequential_log_evidence(
+            params, activity, temperature, humidity, valid, config, n_activities
+        )
     moments = moments_from_observations(activity, temperature, humidity, valid, n_activities)
     per_cell = nig_log_marginal_likelihood(
         params.nig, moments.count[:, None], moments.mean, moments.sum_squares

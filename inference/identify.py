@@ -52,7 +52,7 @@ def _identify_batch(
     def one_episode(activity, temperature, humidity, valid):
         state, _ = filter_episode(params, activity, temperature, humidity, valid, config)
         if rule == "jsd":
-            episode_preferences = moments_to_preferences(state.moments, config.std_floor)
+            episode_preferences = moments_to_preferences(state.moments, config.floor)
             decision = jsd_rule(episode_preferences, state.moments.count, preferences, tau)
         else:
             decision = bayes_rule(

@@ -5,6 +5,7 @@ Both return a ``NoveltyDecision``: the decision, a continuous score (larger = mo
 for ROC curves over the threshold) and the closest known occupant.
 """
 
+import dataclasses
 from functools import partial
 from typing import NamedTuple
 
@@ -15,8 +16,8 @@ from jax.scipy.special import logsumexp
 
 from inference.divergences import ks_two_sample, preference_divergence
 from inference.estimators import moments_from_observations, nig_log_marginal_likelihood
-from inference.filter import FilterConfig, episode_log_evidence, filter_params
-from models import Preferences
+from inference.filter import FilterConfig, FilterParams, episode_log_evidence, filter_params
+from models import NormalInverseGamma, Preferences, ReadingGrid
 
 __all__ = [
     "EMBEDDING_SAMPLES",
@@ -49,7 +50,7 @@ def _active_mask(active: Array | None, n_occupants: int) -> Array:
     return jnp.ones((n_occupants,), bool) if active is None else jnp.asarray(active, bool)
 
 
-@partial(jax.jit, static_argnames=("method", "combine"))
+@partial(jax.jit, static_argnames=("method", "combine", "grid"))
 def jsd_rule(
     episode_preferences: Preferences,
     counts: Array,
@@ -60,12 +61,14 @@ def jsd_rule(
     method: str = "algorithm1",
     combine: str = "mean",
     amplification: float = 1.0,
+    grid: ReadingGrid | None = None,
 ) -> NoveltyDecision:
     """The paper's rule: new if the smallest divergence to the pool exceeds ``tau``.
 
     Episode preferences (n_activities, 2) with ``counts`` (n_activities,); pool
     (n_occupants, n_activities, 2); ``active`` (n_occupants,) marks used pool slots (an empty pool
-    makes every episode new). Divergence options as ``preference_divergence``. ``score`` is the
+    makes every episode new). Divergence options as ``preference_divergence`` (``grid``: the
+    readings' grid, on which Algorithm 1 then compares the preferences). ``score`` is the
     smallest divergence, ``closest`` its occupant.
     """
     divergences = preference_divergence(
@@ -75,6 +78,7 @@ def jsd_rule(
         method=method,
         combine=combine,
         amplification=amplification,
+        grid=grid,
     )
     divergences = jnp.where(_active_mask(active, divergences.shape[0]), divergences, jnp.inf)
     score = jnp.min(divergences)
@@ -123,15 +127,33 @@ def bayes_rule(
         - log_normaliser
         + episode_log_evidence(params, activity, temperature, humidity, valid, config)
     )
-    moments = moments_from_observations(activity, temperature, humidity, valid, n_activities)
-    fresh_evidence = nig_log_marginal_likelihood(
-        config.prior.nig(), moments.count[:, None], moments.mean, moments.sum_squares
-    ).sum()
+    fresh_evidence = _fresh_log_evidence(
+        activity, temperature, humidity, valid, config, n_activities
+    )
     log_new = jnp.log(concentration) - log_normaliser + fresh_evidence
     score = jnp.exp(log_new - logsumexp(jnp.append(log_known, log_new)))
     return NoveltyDecision(
         is_new=score > threshold, score=score, closest=jnp.argmax(log_known).astype(jnp.int32)
     )
+
+
+def _fresh_log_evidence(activity, temperature, humidity, valid, config: FilterConfig, n_activities):
+    """Log evidence of the episode under an occupant drawn from ``config.prior.nig()``: the
+    closed-form NIG marginal likelihood, or on a grid the product of its discretised Student-t
+    predictives (``episode_log_evidence`` of the conjugate filter with the prior as its entry)."""
+    nig = config.prior.nig()
+    if config.grid is None:
+        moments = moments_from_observations(activity, temperature, humidity, valid, n_activities)
+        return nig_log_marginal_likelihood(
+            nig, moments.count[:, None], moments.mean, moments.sum_squares
+        ).sum()
+    shape = (1, n_activities, 2)
+    fresh = FilterParams(
+        preferences=Preferences(mean=jnp.broadcast_to(nig.loc, shape), std=jnp.ones(shape)),
+        nig=NormalInverseGamma(*(jnp.broadcast_to(part, shape) for part in nig)),
+    )
+    conjugate = dataclasses.replace(config, likelihood="conjugate")
+    return episode_log_evidence(fresh, activity, temperature, humidity, valid, conjugate)[0]
 
 
 EMBEDDING_SAMPLES = ("steps", "components")

@@ -1,5 +1,11 @@
 """numpyro generative models of occupant identity and thermal preferences (12d and 4d)."""
 
+from models.grid import (
+    DiscretisedNormal,
+    ReadingGrid,
+    discretised_normal_log_prob,
+    discretised_student_t_log_prob,
+)
 from models.preferences import (
     HUMIDITY,
     N_ACTIVITIES,
@@ -20,6 +26,7 @@ from models.preferences import (
     observation_log_likelihood,
     occupant_model,
     pointwise_log_likelihood,
+    reading_log_prob,
     validated_preferences,
 )
 
@@ -30,12 +37,16 @@ __all__ = [
     "REPRESENTATIONS",
     "STD_FLOOR",
     "TEMPERATURE",
+    "DiscretisedNormal",
     "EpisodeBatch",
     "NormalInverseGamma",
     "OrderedNormal",
     "PreferencePrior",
     "Preferences",
+    "ReadingGrid",
     "activity_index",
+    "discretised_normal_log_prob",
+    "discretised_student_t_log_prob",
     "episode_batch",
     "episode_log_likelihood",
     "floor_std",
@@ -43,5 +54,6 @@ __all__ = [
     "observation_log_likelihood",
     "occupant_model",
     "pointwise_log_likelihood",
+    "reading_log_prob",
     "validated_preferences",
 ]

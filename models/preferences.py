@@ -5,6 +5,10 @@ mean ``mu[i, k, v]`` and standard deviation ``sigma[i, k, v]`` for each variable
 (0 = temperature in degC, 1 = relative humidity in %RH). Every episode has one occupant
 ``z ~ Categorical(pi)``; each valid observation of that episode is
 ``x[t, v] ~ Normal(mu[z, k_t, v], sigma[z, k_t, v])``, temperature and humidity independent.
+Readings on a grid (``models.grid.ReadingGrid``, e.g. the home's 1 °C and 5 %RH steps) are the
+Gaussian draw rounded to the grid: each has the probability of its grid cell
+(``DiscretisedNormal``), which stays proper as ``sigma -> 0``; without a grid the readings are
+continuous and the density is Gaussian.
 "12d" preferences have 3 activities, "4d" preferences have 1 (every activity maps to 0).
 
 Everything else in the project (the online belief filter, the new-occupant rules, MCMC) uses the
@@ -28,6 +32,13 @@ from jax import Array
 from jax.scipy.special import gammaln, logsumexp
 from numpyro.distributions import constraints
 
+from models.grid import (
+    DiscretisedNormal,
+    ReadingGrid,
+    discretised_normal_log_prob,
+    discretised_student_t_log_prob,
+)
+
 __all__ = [
     "HUMIDITY",
     "N_ACTIVITIES",
@@ -48,6 +59,7 @@ __all__ = [
     "observation_log_likelihood",
     "occupant_model",
     "pointwise_log_likelihood",
+    "reading_log_prob",
     "validated_preferences",
 ]
 
@@ -98,12 +110,15 @@ class NormalInverseGamma(NamedTuple):
     beta: Array
 
 
-def _check_pair(name: str, value: tuple[float, float], *, positive: bool) -> None:
-    """Raise ValueError unless ``value`` is a (temperature, humidity) pair of finite floats."""
+def _check_pair(name: str, value: tuple[float, float], *, lowest: str | None) -> None:
+    """Raise ValueError unless ``value`` is a (temperature, humidity) pair of finite floats,
+    both > 0 (``lowest="positive"``) or ≥ 0 (``lowest="non-negative"``) when asked."""
     if len(value) != N_VARIABLES or not all(np.isfinite(v) for v in value):
         raise ValueError(f"{name}={value!r}: expected (temperature, humidity), two finite floats")
-    if positive and min(value) <= 0:
+    if lowest == "positive" and min(value) <= 0:
         raise ValueError(f"{name}={value!r}: both entries must be > 0")
+    if lowest == "non-negative" and min(value) < 0:
+        raise ValueError(f"{name}={value!r}: both entries must be ≥ 0")
 
 
 @dataclass(frozen=True)
@@ -113,7 +128,8 @@ class PreferencePrior:
     - ``mean_loc``, ``mean_scale``: ``mu ~ Normal(mean_loc, mean_scale)``; the defaults cover the
       15-29 degC and 30-70 %RH grid of the home (SPEC section 1) within about two scales.
     - ``std_scale``, ``std_floor``: ``sigma = std_floor + HalfNormal(std_scale)``, so every std is
-      at least the floor (a TruncatedNormal at the floor, smooth for NUTS).
+      at least the floor (a TruncatedNormal at the floor, smooth for NUTS). A floor of 0 suits grid
+      readings only: continuous readings of one value would send a Gaussian density to infinity.
     - ``nig_alpha``: shape of the conjugate NIG prior. Its other parameters are moment-matched to
       the priors above (``nig()``): ``beta = (alpha - 1) v`` so that ``E[sigma^2] = v``, the prior
       mean of ``sigma^2`` above, and ``kappa = v / mean_scale^2`` so that ``mu`` has prior std
@@ -127,9 +143,10 @@ class PreferencePrior:
     nig_alpha: float = 2.0  # > 1 so that E[sigma^2] is finite
 
     def __post_init__(self) -> None:
-        _check_pair("mean_loc", self.mean_loc, positive=False)
-        for name in ("mean_scale", "std_scale", "std_floor"):
-            _check_pair(name, getattr(self, name), positive=True)
+        _check_pair("mean_loc", self.mean_loc, lowest=None)
+        for name in ("mean_scale", "std_scale"):
+            _check_pair(name, getattr(self, name), lowest="positive")
+        _check_pair("std_floor", self.std_floor, lowest="non-negative")
         for name in ("mean_loc", "mean_scale", "std_scale", "std_floor"):
             # Tuples, not lists from TOML: configs are hashed as static jit arguments.
             object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
@@ -218,44 +235,86 @@ def _observations(temperature: Array, humidity: Array, mask: Array) -> Array:
     return jnp.where(jnp.asarray(mask)[..., None], readings, 0.0)
 
 
-def pointwise_log_likelihood(
-    preferences: Preferences, activity: Array, temperature: Array, humidity: Array, mask: Array
-) -> Array:
-    """Log density of each observation under each occupant, shape (*obs_shape, n_occupants).
+def reading_log_prob(readings: Array, mean: Array, std: Array, grid: ReadingGrid | None) -> Array:
+    """Log-likelihood of readings (..., 2) under Gaussian preferences (..., 2), summed over the
+    two variables: the log probability of each grid cell (``grid``) or the log density (None)."""
+    if grid is None:
+        return dist.Normal(mean, std).log_prob(readings).sum(-1)
+    return sum(
+        discretised_normal_log_prob(
+            readings[..., v], mean[..., v], std[..., v], grid.low[v], grid.high[v], grid.step[v]
+        )
+        for v in range(N_VARIABLES)
+    )
 
-    Plug-in Gaussian, temperature and humidity independent; 0 where ``mask`` is False or a
-    reading is NaN. ``preferences`` has shape (n_occupants, n_activities, 2).
+
+def pointwise_log_likelihood(
+    preferences: Preferences,
+    activity: Array,
+    temperature: Array,
+    humidity: Array,
+    mask: Array,
+    grid: ReadingGrid | None = None,
+) -> Array:
+    """Log-likelihood of each observation under each occupant, shape (*obs_shape, n_occupants).
+
+    Plug-in Gaussian, temperature and humidity independent: the probability of the reading's
+    cell when the readings lie on ``grid``, the density when ``grid`` is None; 0 where ``mask`` is
+    False or a reading is NaN. ``preferences`` has shape (n_occupants, n_activities, 2).
     """
     mask = jnp.asarray(mask) & jnp.isfinite(temperature) & jnp.isfinite(humidity)
     readings = _observations(temperature, humidity, mask)
     rows = activity_index(activity, preferences.mean.shape[-2])
     mean = jnp.moveaxis(preferences.mean[:, rows], 0, -2)  # (*obs_shape, n_occupants, 2)
     std = jnp.moveaxis(preferences.std[:, rows], 0, -2)
-    log_density = dist.Normal(mean, std).log_prob(readings[..., None, :]).sum(-1)
-    return jnp.where(mask[..., None], log_density, 0.0)
+    log_likelihood = reading_log_prob(readings[..., None, :], mean, std, grid)
+    return jnp.where(mask[..., None], log_likelihood, 0.0)
 
 
 def observation_log_likelihood(
-    preferences: Preferences, activity: Array, temperature: Array, humidity: Array, mask: Array
+    preferences: Preferences,
+    activity: Array,
+    temperature: Array,
+    humidity: Array,
+    mask: Array,
+    grid: ReadingGrid | None = None,
 ) -> Array:
     """Joint log-likelihood of all the given observations under each occupant, (n_occupants,)."""
-    pointwise = pointwise_log_likelihood(preferences, activity, temperature, humidity, mask)
+    pointwise = pointwise_log_likelihood(preferences, activity, temperature, humidity, mask, grid)
     return pointwise.reshape(-1, pointwise.shape[-1]).sum(0)
 
 
-def episode_log_likelihood(preferences: Preferences, episodes: EpisodeBatch) -> Array:
+def episode_log_likelihood(
+    preferences: Preferences, episodes: EpisodeBatch, grid: ReadingGrid | None = None
+) -> Array:
     """Log-likelihood of each episode under each occupant, shape (n_episodes, n_occupants)."""
-    pointwise = pointwise_log_likelihood(preferences, *episodes)
+    pointwise = pointwise_log_likelihood(preferences, *episodes, grid)
     return pointwise.sum(-2)
 
 
-def nig_log_predictive(nig: NormalInverseGamma, value: Array) -> Array:
-    """Log density of ``value`` under the NIG posterior predictive Student-t (elementwise).
-
-    ``t(df=2 alpha, loc, scale=sqrt(beta (kappa + 1) / (alpha kappa)))``.
+def nig_log_predictive(nig: NormalInverseGamma, value: Array, grid: ReadingGrid | None = None):
+    """Log density of ``value`` (..., 2) under the NIG posterior predictive Student-t, per
+    variable: ``t(df=2 alpha, loc, scale=sqrt(beta (kappa + 1) / (alpha kappa)))``; with ``grid``
+    the log probability of the reading's grid cell under that Student-t.
     """
     df = 2.0 * nig.alpha
     scale = jnp.sqrt(nig.beta * (nig.kappa + 1.0) / (nig.alpha * nig.kappa))
+    if grid is not None:
+        return jnp.stack(
+            [
+                discretised_student_t_log_prob(
+                    value[..., v],
+                    df[..., v],
+                    nig.loc[..., v],
+                    scale[..., v],
+                    grid.low[v],
+                    grid.high[v],
+                    grid.step[v],
+                )  # fmt: skip
+                for v in range(N_VARIABLES)
+            ],
+            axis=-1,
+        )
     z = (value - nig.loc) / scale
     return (
         gammaln(0.5 * (df + 1.0))
@@ -341,6 +400,7 @@ def occupant_model(
     marginalize_identity: bool = False,
     order_occupants: bool = False,
     observed: bool = True,
+    grid: ReadingGrid | None = None,
 ) -> None:
     """numpyro model of preferences, episode identities and TH observations.
 
@@ -357,6 +417,7 @@ def occupant_model(
     - ``observed=False`` samples the observation sites instead of conditioning on the episode's
       readings (prior/posterior predictive checks; masked steps are sampled too).
     - ``n_activities = 1`` is the 4d model: every activity maps to row 0.
+    - ``grid``: the readings lie on this grid, each a ``DiscretisedNormal``; None = continuous.
     """
     if preferences is None:
         preferences = _sample_preferences(n_occupants, n_activities, prior, order_occupants)
@@ -366,7 +427,7 @@ def occupant_model(
     n_episodes = episodes.activity.shape[0]
     with numpyro.plate("episodes", n_episodes, dim=-1):
         if marginalize_identity:
-            per_occupant = episode_log_likelihood(preferences, episodes)
+            per_occupant = episode_log_likelihood(preferences, episodes, grid)
             numpyro.factor(
                 "episode_log_likelihood",
                 logsumexp(log_identity + per_occupant, axis=-1),
@@ -379,8 +440,14 @@ def occupant_model(
         mean = preferences.mean[z[:, None], rows]  # (n_episodes, n_steps, 2)
         std = preferences.std[z[:, None], rows]
         for v, name in enumerate(("temperature", "humidity")):
+            if grid is None:
+                reading = dist.Normal(mean[..., v], std[..., v])
+            else:
+                reading = DiscretisedNormal(
+                    mean[..., v], std[..., v], grid.low[v], grid.high[v], grid.step[v]
+                )
             numpyro.sample(
                 name,
-                dist.Normal(mean[..., v], std[..., v]).mask(mask).to_event(1),
+                reading.mask(mask).to_event(1),
                 obs=readings[..., v] if observed else None,
             )

@@ -71,7 +71,7 @@ def test_four_d_preferences_pool_the_activities(labelled_episodes):
 def test_identification_is_the_argmax_of_the_exact_gaussian_posterior(labelled_episodes):
     episodes, _ = labelled_episodes
     preferences = Preferences(mean=jnp.asarray(TRUE_MEAN), std=jnp.asarray(TRUE_STD))
-    floor = FilterConfig().std_floor
+    floor = FilterConfig().floor
     identified, beliefs = oracle_identify(preferences, episodes)
     readings = np.stack([np.asarray(episodes.temperature), np.asarray(episodes.humidity)], -1)
     std = np.maximum(TRUE_STD, floor)  # the filter floors the std it is given
@@ -125,7 +125,7 @@ def test_with_outfits_an_occupants_posterior_sums_over_its_levels(labelled_episo
     identified, beliefs = oracle_identify(preferences, episodes, levels_per_occupant=2)
     readings = np.stack([np.asarray(episodes.temperature), np.asarray(episodes.humidity)], -1)
     activity, mask = np.asarray(episodes.activity), np.asarray(episodes.mask)
-    floored = np.maximum(std, FilterConfig().std_floor)
+    floored = np.maximum(std, FilterConfig().floor)
     per_row = np.stack(
         [
             np.where(

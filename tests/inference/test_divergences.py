@@ -9,8 +9,14 @@ import scipy.stats as stats
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from inference import jsd_algorithm1, jsd_gaussian, ks_two_sample, preference_divergence
-from models import Preferences
+from inference import (
+    jsd_algorithm1,
+    jsd_gaussian,
+    jsd_on_grid,
+    ks_two_sample,
+    preference_divergence,
+)
+from models import Preferences, ReadingGrid
 
 LN2 = float(np.log(2.0))
 PAIRS = [
@@ -149,3 +155,39 @@ def test_preference_divergence_errors(option, value):
     episode = cells(np.zeros((3, 2)), np.ones((3, 2)))
     with pytest.raises(ValueError, match=option):
         preference_divergence(episode, episode, jnp.ones(3), **{option: value})
+
+
+@pytest.mark.parametrize(
+    ("a", "b"),
+    [((22.3, 0.8), (23.1, 1.4)), ((22.0, 0.0), (22.2, 0.0)), ((15.2, 2.0), (28.7, 0.3))],
+)
+def test_jsd_on_grid_is_the_js_of_the_readings_distributions(a, b):
+    """Against scipy's Jensen-Shannon distance of the two cell-probability vectors of the
+    1 °C grid 15..29 (ends censored); std 0 is a point mass on the mean's cell."""
+    points = np.arange(15.0, 30.0)
+
+    def cells(mean, std):
+        law = stats.norm(mean, max(std, 1e-9))  # the std -> 0 limit for scipy
+        upper = np.append(points[:-1] + 0.5, np.inf)
+        lower = np.insert(points[1:] - 0.5, 0, -np.inf)
+        return law.cdf(upper) - law.cdf(lower)
+
+    from scipy.spatial.distance import jensenshannon
+
+    expected = jensenshannon(cells(*a), cells(*b))  # sqrt(JS), natural log
+    got = jsd_on_grid(*a, *b, low=15.0, high=29.0, step=1.0)
+    # float32 cell probabilities; the square root amplifies errors of a JS near 0
+    assert float(got) == pytest.approx(expected, abs=2e-3)
+
+
+def test_preference_divergence_on_a_grid_uses_the_grid():
+    grid = ReadingGrid(low=(15.0, 30.0), high=(29.0, 70.0), step=(1.0, 5.0))
+    same_cell = Preferences(mean=jnp.array([[22.1, 50.0]]), std=jnp.zeros((1, 2)))
+    other = Preferences(mean=jnp.array([[[21.9, 51.0]]]), std=jnp.zeros((1, 1, 2)))
+    counts = jnp.array([40])
+    # both point masses on the cell (22 °C, 50 %RH): the same readings, divergence 0
+    assert float(preference_divergence(same_cell, other, counts, grid=grid)[0]) == pytest.approx(0)
+    apart = Preferences(mean=jnp.array([[[24.0, 50.0]]]), std=jnp.zeros((1, 1, 2)))
+    # temperature cells disjoint (sqrt(ln 2)), humidity equal (0): the mean of the two
+    value = float(preference_divergence(same_cell, apart, counts, grid=grid)[0])
+    assert value == pytest.approx(np.sqrt(np.log(2.0)) / 2, abs=1e-5)

@@ -19,7 +19,13 @@ from inference import (
     init_belief,
     update_belief,
 )
-from models import episode_batch, occupant_model, validated_preferences
+from models import (
+    Preferences,
+    ReadingGrid,
+    episode_batch,
+    occupant_model,
+    validated_preferences,
+)
 from tests.inference.conftest import sample_episode
 
 N_STEPS = 24  # one fixed episode length so that every jitted function compiles once
@@ -84,7 +90,7 @@ def brute_force_conjugate(pool, episode, config):
     n_occupants, n_activities, _ = pool.mean.shape
     count = config.pseudo_count
     mean = np.asarray(pool.mean, dtype=float)
-    std = np.maximum(np.asarray(pool.std, dtype=float), config.std_floor)
+    std = np.maximum(np.asarray(pool.std, dtype=float), config.floor)
     loc0, kappa0, alpha0, beta0 = (np.asarray(part, dtype=float) for part in prior)
     # the pool entry as `count` observations with that mean and population sd
     kappa = kappa0 + count + np.zeros_like(mean)
@@ -119,7 +125,7 @@ def test_filter_equals_brute_force(pool_12d, run_filter, likelihood, jit):
     function = run_filter if jit else filter_episode
     final, _ = function(filter_params(pool, config), *episode, config)
     if likelihood == "plugin":
-        expected = brute_force_plugin(pool, episode, config.std_floor)
+        expected = brute_force_plugin(pool, episode, config.floor)
     else:
         expected = brute_force_conjugate(pool, episode, config)
     np.testing.assert_allclose(np.asarray(belief_probabilities(final)), expected, atol=BELIEF_ATOL)
@@ -258,3 +264,130 @@ def test_vmap_over_ten_thousand_homes(pool_12d, likelihood):
 def test_filter_config_errors(field, value):
     with pytest.raises(ValueError, match=field):
         FilterConfig(**{field: value})
+
+
+# --- readings on the home's grid (1 °C from 15 to 29, 5 %RH from 30 to 70) -------------------
+HOME_GRID = ReadingGrid(low=(15.0, 30.0), high=(29.0, 70.0), step=(1.0, 5.0))
+
+
+def grid_episode(seed, pool, occupant):
+    """A synthetic episode rounded to HOME_GRID and clipped to its ends, as the home reads TH."""
+    activity, temperature, humidity, valid = sample_episode(
+        np.random.default_rng(seed), pool, occupant=occupant, n_steps=N_STEPS
+    )
+    temperature = np.clip(np.round(temperature), 15.0, 29.0).astype(np.float32)
+    humidity = np.clip(5.0 * np.round(humidity / 5.0), 30.0, 70.0).astype(np.float32)
+    return activity, temperature, humidity, valid
+
+
+def cell_probability(distribution, value, low, high, step):
+    """scipy: the probability of the grid point's cell, ends censored (the model's definition)."""
+    lower = -np.inf if value - step / 2 <= low else value - step / 2
+    upper = np.inf if value + step / 2 >= high else value + step / 2
+    return distribution.cdf(upper) - distribution.cdf(lower)
+
+
+@pytest.mark.parametrize("n_activities", [3, 1])
+def test_grid_filter_equals_numpyro_enumeration(pool_12d, run_filter, n_activities):
+    """The plug-in filter on a grid against numpyro's enumeration of z in the grid model."""
+    pool = validated_preferences(pool_12d.mean[:, :n_activities], pool_12d.std[:, :n_activities])
+    episode = grid_episode(5, pool, occupant=1)
+    identity_probs = jnp.array([0.3, 0.7])
+    config = FilterConfig(grid=HOME_GRID)
+    state = init_belief(jnp.log(identity_probs), n_activities)
+    final, _ = run_filter(filter_params(pool, config), *episode, config, state)
+    batch = episode_batch(*(np.asarray(a)[None] for a in episode))
+    kwargs = dict(preferences=pool, identity_probs=identity_probs, grid=HOME_GRID)
+    joint = [
+        float(log_density(occupant_model, (batch, 2), kwargs, {"z": jnp.array([i])})[0])
+        for i in range(2)
+    ]
+    expected = np.exp(np.asarray(joint) - np_logsumexp(joint))
+    np.testing.assert_allclose(np.asarray(belief_probabilities(final)), expected, atol=BELIEF_ATOL)
+
+
+def brute_force_grid(pool, episode, config):
+    """Posterior of z from scipy cell probabilities: Normal cells (plug-in) or sequential
+    Student-t cells of the NIG updated with each reading as an exact value (conjugate)."""
+    activity, temperature, humidity, valid = episode
+    mean = np.asarray(pool.mean, dtype=float)
+    std = np.maximum(np.asarray(pool.std, dtype=float), config.floor)
+    nig = [np.asarray(p, float) for p in config.prior.nig()]
+    point_mass = np.maximum(std, 1e-9)  # scipy's normal needs a scale > 0: the sigma -> 0 limit
+    count = config.pseudo_count
+    kappa = nig[1] + count + np.zeros_like(mean)
+    loc = (nig[1] * nig[0] + count * mean) / kappa
+    alpha = nig[2] + count / 2 + np.zeros_like(mean)
+    beta = nig[3] + count * std**2 / 2 + nig[1] * count * (mean - nig[0]) ** 2 / (2 * kappa)
+    grid = config.grid
+    log_joint = np.zeros(mean.shape[0])
+    for k, t, h, ok in zip(activity, temperature, humidity, valid, strict=True):
+        if not ok:
+            continue
+        for v, x in enumerate((t, h)):
+            limits = (grid.low[v], grid.high[v], grid.step[v])
+            for i in range(mean.shape[0]):
+                if config.likelihood == "plugin":
+                    law = stats.norm(mean[i, k, v], point_mass[i, k, v])
+                else:
+                    c = (i, k, v)
+                    scale = np.sqrt(beta[c] * (kappa[c] + 1) / (alpha[c] * kappa[c]))
+                    law = stats.t(df=2 * alpha[c], loc=loc[c], scale=scale)
+                    new_kappa = kappa[c] + 1
+                    beta[c] += kappa[c] * (x - loc[c]) ** 2 / (2 * new_kappa)
+                    loc[c] = (kappa[c] * loc[c] + x) / new_kappa
+                    kappa[c], alpha[c] = new_kappa, alpha[c] + 0.5
+                log_joint[i] += np.log(cell_probability(law, float(x), *limits))
+    return np.exp(log_joint - np_logsumexp(log_joint))
+
+
+@pytest.mark.parametrize("likelihood", ["plugin", "conjugate"])
+def test_grid_filter_and_evidence_equal_brute_force(pool_12d, run_filter, likelihood):
+    """Filter and whole-episode evidence on a grid, no floor, one pool std 0 (a point mass)."""
+    pool = validated_preferences(pool_12d.mean, pool_12d.std)
+    episode = grid_episode(11, pool, occupant=0)
+    pool = Preferences(pool.mean, pool.std.at[1, 2, 1].set(0.0))
+    config = FilterConfig(likelihood=likelihood, grid=HOME_GRID, pseudo_count=6.0)
+    assert config.floor == (0.0, 0.0)  # on a grid no floor is needed
+    params = filter_params(pool, config)
+    final, beliefs = run_filter(params, *episode, config)
+    expected = brute_force_grid(pool, episode, config)
+    # float32 cell probabilities summed over ~40 terms against float64 scipy
+    np.testing.assert_allclose(np.asarray(belief_probabilities(final)), expected, atol=BELIEF_ATOL)
+    evidence = episode_log_evidence(params, *episode, config)
+    np.testing.assert_allclose(np.asarray(jax.nn.softmax(evidence)), expected, atol=BELIEF_ATOL)
+    assert np.all(np.isfinite(np.asarray(beliefs)))
+
+
+def test_grid_point_mass_entry_is_proper(run_filter):
+    """A pool entry of std 0 gives its own grid point probability 1 and other points almost 0,
+    and a reading off every entry's point still leaves a finite, normalised belief."""
+    pool = validated_preferences([[[22.0, 50.0]], [[24.0, 50.0]]], [[[1.0, 1.0]], [[1.0, 1.0]]])
+    pool = Preferences(pool.mean, jnp.zeros_like(pool.std))
+    config = FilterConfig(grid=HOME_GRID)
+    params = filter_params(pool, config)
+    activity = np.zeros(N_STEPS, np.int32)
+    valid = np.ones(N_STEPS, bool)
+    humidity = np.full(N_STEPS, 50.0, np.float32)
+    on_first = np.full(N_STEPS, 22.0, np.float32)
+    final, _ = run_filter(params, activity, on_first, humidity, valid, config)
+    np.testing.assert_allclose(np.asarray(belief_probabilities(final)), [1.0, 0.0], atol=1e-6)
+    evidence = episode_log_evidence(params, activity, on_first, humidity, valid, config)
+    assert float(evidence[0]) == pytest.approx(0.0, abs=1e-5)  # probability 1 per reading
+    between = np.full(N_STEPS, 23.0, np.float32)  # one step from both point masses
+    final, beliefs = run_filter(params, activity, between, humidity, valid, config)
+    assert np.all(np.isfinite(np.asarray(beliefs)))
+    np.testing.assert_allclose(np.asarray(belief_probabilities(final)), [0.5, 0.5], atol=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"std_floor": (0.5, 0.0)}, "std_floor"),  # continuous readings need a positive floor
+        ({"grid": HOME_GRID, "std_floor": (-0.5, 0.0)}, "std_floor"),
+        ({"grid": (1.0, 5.0)}, "grid"),
+    ],
+)
+def test_grid_config_errors(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        FilterConfig(**kwargs)

@@ -16,7 +16,7 @@ from inference import (
     moments_from_observations,
     moments_to_preferences,
 )
-from models import Preferences
+from models import Preferences, ReadingGrid
 from tests.inference.conftest import sample_episode
 
 N_STEPS = 120  # about 40 steps per activity, as in the home
@@ -233,3 +233,62 @@ def test_ks_rule_rejects_an_unknown_sample_kind(rng):
     pool = embedding_episodes(rng, [0.0])
     with pytest.raises(ValueError, match=r"samples = 'last' is not allowed.*'steps'.*'components'"):
         ks_rule(pool[0], np.ones(KS_STEPS, bool), pool, all_kept(1), samples="last")
+
+
+HOME_GRID = ReadingGrid(low=(15.0, 30.0), high=(29.0, 70.0), step=(1.0, 5.0))
+
+
+def on_home_grid(episode):
+    """The episode's readings rounded to HOME_GRID and clipped to its ends."""
+    activity, temperature, humidity, valid = episode
+    temperature = np.clip(np.round(temperature), 15.0, 29.0).astype(np.float32)
+    humidity = np.clip(5.0 * np.round(humidity / 5.0), 30.0, 70.0).astype(np.float32)
+    return activity, temperature, humidity, valid
+
+
+@pytest.mark.parametrize("likelihood", ["plugin", "conjugate"])
+def test_bayes_rule_on_a_grid_known_and_new(pool_12d, likelihood):
+    rng = np.random.default_rng(4)
+    config = FilterConfig(likelihood=likelihood, grid=HOME_GRID)
+    for occupant in (0, 1):
+        episode = on_home_grid(sample_episode(rng, pool_12d, occupant=occupant, n_steps=N_STEPS))
+        decision = bayes_rule(*episode, pool_12d, config=config)
+        assert not bool(decision.is_new) and int(decision.closest) == occupant
+    stranger = shifted(pool_12d, 1, -5.0)
+    episode = on_home_grid(sample_episode(rng, stranger, occupant=0, n_steps=N_STEPS))
+    assert bool(bayes_rule(*episode, pool_12d, config=config).is_new)
+
+
+def test_bayes_rule_fresh_evidence_on_a_grid_equals_sequential_student_t_cells(pool_12d):
+    """With an empty pool, log P(new) - log P(known) is the fresh occupant's evidence minus the
+    known's; both from scipy: sequential Student-t cells of the prior NIG updated one reading at
+    a time (the fresh occupant) against the known entry's Gaussian cells."""
+    episode = on_home_grid(sample_episode(np.random.default_rng(8), pool_12d, 0, n_steps=30))
+    config = FilterConfig(grid=HOME_GRID)
+    one = Preferences(pool_12d.mean[:1], pool_12d.std[:1])
+    score = float(bayes_rule(*episode, one, config=config).score)
+    loc, kappa, alpha, beta = (
+        np.array(np.broadcast_to(p, (3, 2)), float) for p in config.prior.nig()
+    )
+    fresh = known = 0.0
+    activity, temperature, humidity, valid = episode
+    for k, t, h, ok in zip(activity, temperature, humidity, valid, strict=True):
+        for v, x in enumerate((float(t), float(h))):
+            if not ok:
+                continue
+            low, high, step = HOME_GRID.low[v], HOME_GRID.high[v], HOME_GRID.step[v]
+            lower = -np.inf if x - step / 2 <= low else x - step / 2
+            upper = np.inf if x + step / 2 >= high else x + step / 2
+            scale = np.sqrt(beta[k, v] * (kappa[k, v] + 1) / (alpha[k, v] * kappa[k, v]))
+            law = stats.t(df=2 * alpha[k, v], loc=loc[k, v], scale=scale)
+            fresh += np.log(law.cdf(upper) - law.cdf(lower))
+            normal = stats.norm(float(one.mean[0, k, v]), float(one.std[0, k, v]))
+            known += np.log(normal.cdf(upper) - normal.cdf(lower))
+            new_kappa = kappa[k, v] + 1
+            beta[k, v] += kappa[k, v] * (x - loc[k, v]) ** 2 / (2 * new_kappa)
+            loc[k, v] = (kappa[k, v] * loc[k, v] + x) / new_kappa
+            kappa[k, v], alpha[k, v] = new_kappa, alpha[k, v] + 0.5
+    # CRP prior with one episode seen and concentration 1: P(new) = P(known) = 1/2
+    expected = 1.0 / (1.0 + np.exp(known - fresh))
+    # float32 sums of ~60 log cell probabilities against float64 scipy
+    assert score == pytest.approx(expected, abs=1e-4)

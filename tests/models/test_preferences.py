@@ -108,7 +108,7 @@ def test_validated_preferences_errors(mean, std, message):
 @pytest.mark.parametrize(
     ("field", "value"),
     [
-        ("std_floor", (0.0, 1.0)),
+        ("std_floor", (-0.5, 1.0)),
         ("std_scale", (2.0, -5.0)),
         ("mean_scale", (5.0,)),
         ("mean_loc", (np.nan, 50.0)),
