@@ -5,6 +5,7 @@
 - ``bayes_home.envs.gym_env``: ``SmartHomeEnv``, a Gymnasium environment (one home);
 - ``bayes_home.envs.vector``: ``SmartHomeVectorEnv``, many homes in one jitted, vmapped call;
 - ``bayes_home.envs.household``: the household's occupants, trained once and frozen;
+- ``bayes_home.envs.host``: a step's outcome fetched to NumPy in one transfer;
 - ``bayes_home.envs.throughput``: steps per second of each, for ``bayes-home bench``.
 
 Importing this package registers ``ENV_ID`` (``bayes_home/SmartHome-v0``) with Gymnasium:
@@ -27,6 +28,7 @@ from bayes_home.envs.functional import (
 )
 from bayes_home.envs.gym_env import SmartHomeEnv
 from bayes_home.envs.household import household, household_config
+from bayes_home.envs.throughput import environment_throughput
 from bayes_home.envs.vector import AUTORESET_MODES, SmartHomeVectorEnv
 
 __all__ = [
@@ -41,6 +43,7 @@ __all__ = [
     "FunctionalEnv",
     "SmartHomeEnv",
     "SmartHomeVectorEnv",
+    "environment_throughput",
     "household",
     "household_config",
     "make_functional_env",

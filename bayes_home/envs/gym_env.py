@@ -18,22 +18,16 @@ import numpy as np
 
 from bayes_home.config import OccupantSpec
 from bayes_home.envs.functional import EnvState, make_functional_env
+from bayes_home.envs.host import host_layout, pack
 from bayes_home.envs.household import household, household_config
 from bayes_home.occupants import TrainedOccupants
 
-__all__ = ["SmartHomeEnv", "build_household", "key_from_generator", "numpy_info"]
+__all__ = ["SmartHomeEnv", "build_household", "key_from_generator"]
 
 
 def key_from_generator(generator: np.random.Generator) -> jax.Array:
     """A JAX key drawn from a seeded NumPy generator (how a Gymnasium seed becomes a JAX key)."""
     return jax.random.key(int(generator.integers(0, 2**31 - 1)))
-
-
-def numpy_info(info: dict[str, Any]) -> dict[str, Any]:
-    """An info dict of JAX scalars as NumPy/Python values: integers and flags as ``int``/``bool``,
-    readings and rewards as ``float``."""
-    values = jax.device_get(info)
-    return {name: value.item() for name, value in values.items()}
 
 
 def build_household(
@@ -104,25 +98,35 @@ class SmartHomeEnv(gymnasium.Env):
         self.action_space = self.functional.action_space()
         self.observation_space = self.functional.observation_space()
         self.occupant_names = self.household.names
-        self._reset = jax.jit(
-            lambda key, params: self._with_info(*self.functional.reset(key, params))
-        )
-        self._reset_occupant = jax.jit(
-            lambda key, params, occupant: self._with_info(
-                *self.functional.reset_occupant(key, params, occupant)
-            )
-        )
-        self._step = jax.jit(self.functional.step_env)
+        self._start = jax.jit(self._start_episode)
+        self._layout = host_layout(self.functional)
+        self._step = jax.jit(self._packed_step)
         self._key: jax.Array | None = None
         self._state: EnvState | None = None
 
-    def _with_info(self, observation, state):
-        return observation, state, self.functional.reset_info(state)
+    def _packed_step(self, key, state, action, params):
+        """``(key, state, packed outcome)`` of one step (``bayes_home.envs.host``)."""
+        key, key_step = jax.random.split(key)
+        observation, state, reward, terminated, truncated, info = self.functional.step_env(
+            key_step, state, action, params
+        )
+        return key, state, pack(observation, reward, terminated, truncated, info)
+
+    def _start_episode(self, key, params, occupant=None):
+        """``(key, observation, state, info)`` of a new episode, with ``occupant`` (an index)
+        home, or one drawn uniformly when None."""
+        key, key_reset = jax.random.split(key)
+        if occupant is None:
+            observation, state = self.functional.reset(key_reset, params)
+        else:
+            observation, state = self.functional.reset_occupant(key_reset, params, occupant)
+        return key, observation, state, self.functional.reset_info(state)
 
     def _occupant_index(self, occupant) -> int:
         if isinstance(occupant, str) and occupant in self.occupant_names:
             return self.occupant_names.index(occupant)
-        if isinstance(occupant, int | np.integer) and 0 <= occupant < len(self.occupant_names):
+        index = isinstance(occupant, int | np.integer) and not isinstance(occupant, bool)
+        if index and 0 <= occupant < len(self.occupant_names):
             return int(occupant)
         raise ValueError(
             f"options['occupant'] = {occupant!r} is not allowed: an occupant of the household, "
@@ -133,17 +137,14 @@ class SmartHomeEnv(gymnasium.Env):
         super().reset(seed=seed)
         if seed is not None or self._key is None:
             self._key = key_from_generator(self.np_random)
-        self._key, key_reset = jax.random.split(self._key)
         options = {} if options is None else options
         unknown = sorted(set(options) - {"occupant"})
         if unknown:
             raise ValueError(f"options: unknown key(s) {unknown}; allowed: ['occupant']")
-        if "occupant" in options:
-            occupant = self._occupant_index(options["occupant"])
-            observation, self._state, info = self._reset_occupant(key_reset, self.params, occupant)
-        else:
-            observation, self._state, info = self._reset(key_reset, self.params)
-        return np.array(observation), numpy_info(info)
+        who = () if "occupant" not in options else (self._occupant_index(options["occupant"]),)
+        self._key, observation, self._state, info = self._start(self._key, self.params, *who)
+        info = {name: value.item() for name, value in jax.device_get(info).items()}
+        return np.array(observation), info
 
     def step(self, action):
         if self._state is None:
@@ -152,17 +153,7 @@ class SmartHomeEnv(gymnasium.Env):
             raise ValueError(
                 f"action = {action!r} is not allowed: 0 … 4 (incT, decT, incH, decH, none)"
             )
-        self._key, key_step = jax.random.split(self._key)
-        observation, self._state, reward, terminated, truncated, info = self._step(
-            key_step, self._state, action, self.params
-        )
-        observation, reward, terminated, truncated = jax.device_get(
-            (observation, reward, terminated, truncated)
-        )
-        return (
-            np.array(observation),
-            float(reward),
-            bool(terminated),
-            bool(truncated),
-            numpy_info(info),
-        )
+        self._key, self._state, packed = self._step(self._key, self._state, action, self.params)
+        observation, reward, terminated, truncated, info = self._layout.unpack(np.asarray(packed))
+        info = {name: value.item() for name, value in info.items()}
+        return observation, float(reward), bool(terminated), bool(truncated), info

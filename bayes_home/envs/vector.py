@@ -30,6 +30,7 @@ from bayes_home.envs.functional import (
     make_functional_env,
 )
 from bayes_home.envs.gym_env import build_household, key_from_generator
+from bayes_home.envs.host import host_layout, pack
 from bayes_home.occupants import TrainedOccupants
 
 __all__ = ["AUTORESET_MODES", "SmartHomeVectorEnv", "VectorStep"]
@@ -145,7 +146,19 @@ class SmartHomeVectorEnv(gymnasium.vector.VectorEnv):
             return jax.vmap(reset_one)(keys)
 
         self._reset_all = jax.jit(reset_all)
-        self._step_all = jax.jit(jax.vmap(_make_step(env, self.autoreset_mode), (0, 0, 0, 0, None)))
+        self._layout = host_layout(env)
+        step_each = jax.vmap(_make_step(env, self.autoreset_mode), (0, 0, 0, 0, None))
+
+        def step_all(keys, states, needs_reset, actions, params):
+            """(keys, states, needs_reset, rows): per home the packed step, the packed final
+            step (``bayes_home.envs.host``) and whether it was reset, fetched in one transfer."""
+            out = step_each(keys, states, needs_reset, actions, params)
+            final = pack(*out.final[:1], out.reward, out.terminated, out.truncated, out.final[1])
+            now = pack(out.observation, out.reward, out.terminated, out.truncated, out.info)
+            rows = jnp.concatenate([now, final, out.reset[:, None].astype(jnp.float32)], -1)
+            return out.key, out.state, out.needs_reset, rows
+
+        self._step_all = jax.jit(step_all)
         self._keys = self._states = self._needs_reset = None
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None):
@@ -186,24 +199,23 @@ class SmartHomeVectorEnv(gymnasium.vector.VectorEnv):
                 f"actions = {actions!r} is not allowed: {self.num_envs} whole numbers in 0 … 4 "
                 "(incT, decT, incH, decH, none), one per home"
             )
-        outcome = self._step_all(self._keys, self._states, self._needs_reset, actions, self.params)
-        self._keys, self._states, self._needs_reset = (
-            outcome.key,
-            outcome.state,
-            outcome.needs_reset,
+        self._keys, self._states, self._needs_reset, rows = self._step_all(
+            self._keys, self._states, self._needs_reset, actions, self.params
         )
-        outcome = jax.device_get(outcome._replace(key=None, state=None))
+        rows, width = np.asarray(rows), self._layout.width
+        observations, rewards, terminated, truncated, info = self._layout.unpack(rows[:, :width])
+        reset = rows[:, -1].astype(bool)
         everyone = np.ones(self.num_envs, bool)
-        info = self._host_info(outcome.info, everyone, ~outcome.reset)
-        ended = outcome.terminated | outcome.truncated
+        info = self._host_info(info, everyone, ~reset)
+        ended = terminated | truncated
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
-            final_observation, final_info = outcome.final
+            final_observations, *_, final_info = self._layout.unpack(rows[:, width : 2 * width])
             final = np.full(self.num_envs, None, dtype=object)
             for i in np.flatnonzero(ended):
-                final[i] = final_observation[i].copy()
+                final[i] = final_observations[i]
             info |= {"final_obs": final, "_final_obs": ended.copy()}
             info |= {"final_info": self._host_info(final_info, ended, ended), "_final_info": ended}
-        return outcome.observation, outcome.reward, outcome.terminated, outcome.truncated, info
+        return observations, rewards, terminated, truncated, info
 
     def _host_info(self, info: dict, reset_names_for, step_names_for) -> dict[str, Any]:
         """Gymnasium's vector info: per name an array over homes and ``_name``, the homes that
