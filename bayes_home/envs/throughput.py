@@ -4,8 +4,8 @@ Three ways an agent steps it: the Gymnasium environment (one home, one Python ca
 the vector environment (one Python call per step of all homes) and the functional API inside one
 compiled ``lax.scan`` (what a JAX agent gets). Each figure is the median over ``repeats`` timed
 runs of ``steps`` steps with random SHS actions; the compile time is the first run's excess over
-the median. The occupants are the paper's a and b with the Q-tables they start training from:
-a step costs the same whatever the tables hold, so the benchmark trains nothing.
+the median. The occupants are by default the paper's a and b with the Q-tables they start
+training from: a step costs the same whatever the tables hold, so the benchmark trains nothing.
 """
 
 from __future__ import annotations
@@ -100,16 +100,20 @@ def _functional(occupants: TrainedOccupants, homes: int, steps: int, repeats: in
 
 
 def environment_throughput(
-    homes: Sequence[int] = (1, 64, 1024), steps: int = 200, repeats: int = 5
+    homes: Sequence[int] = (1, 64, 1024),
+    steps: int = 200,
+    repeats: int = 5,
+    occupants: TrainedOccupants | None = None,
 ) -> dict[str, list[dict]]:
     """Steps per second (home-steps: homes × steps) and compile seconds: ``"single"`` (the
     Gymnasium environment, one home), ``"vector"`` and ``"functional"`` (one row per number of
-    ``homes``); each row ``{"homes", "steps_per_s", "compile_s"}``."""
+    ``homes``); each row ``{"homes", "steps_per_s", "compile_s"}``. ``occupants`` default to
+    ``untrained_household()``."""
     if steps < 1 or repeats < 1 or not homes or min(homes) < 1:
         raise ValueError(
             f"homes = {list(homes)}, steps = {steps}, repeats = {repeats}: all must be ≥ 1"
         )
-    occupants = untrained_household()
+    occupants = untrained_household() if occupants is None else occupants
     return {
         "single": [_single(occupants, steps, repeats)],
         "vector": [_vector(occupants, n, steps, repeats) for n in homes],
