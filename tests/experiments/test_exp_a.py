@@ -21,6 +21,7 @@ from experiments.exp_a import (
 from experiments.paper import PAPER_TABLE1
 from experiments.poshs_cell import PoshsUnitResult
 from experiments.runner import first_occupants, load_unit, save_unit
+from tests.experiments.hand_scores import SAME_SUM, hand_auc, hand_scores, unit_arrays
 
 CHANCE_TWO_OCCUPANTS = 0.5
 
@@ -134,7 +135,6 @@ def test_the_summary_has_the_documented_shape(tiny_run):
     cell = summary["poshs"]["2"]
     assert set(cell["per_occupant"]) == {"a", "b"}
     assert cell["mean_accuracy"]["ci95"] == [None, None]  # one seed: no interval
-    assert 0.0 <= cell["mean_accuracy"]["mean"] <= 1.0
     curve = cell["belief_in_true_occupant"]["mean"]
     assert len(curve) == ExpAConfig().home.max_steps
     assert "2" in summary["poshs_d050"] and "2" in summary["oracle_d050"]
@@ -142,7 +142,7 @@ def test_the_summary_has_the_documented_shape(tiny_run):
     assert summary["parameters"]["poshs_5_occupants"] == 10_125
     roc = summary["roc_new_occupant"]
     assert roc["units"] == ["poshs_n2"]
-    assert 0.0 <= roc["jsd"]["auc_pooled"] <= 1.0 and 0.0 <= roc["bayes"]["auc_pooled"] <= 1.0
+    assert set(roc["jsd"]) == set(roc["bayes"]) == {"auc_pooled", "auc_per_unit"}
 
 
 def test_identification_is_above_chance(tiny_run):
@@ -208,3 +208,100 @@ def test_a_unit_made_with_other_settings_is_not_reused(tiny_config, tiny_run, tm
 def test_unknown_unit_names_are_rejected(tiny_config, tmp_path):
     with pytest.raises(ValueError, match=r"units=\['poshs_n9'\]: allowed"):
         run_exp_a(tiny_config, tmp_path, units=["poshs_n9"], progress=False)
+
+
+# ----------------------------------------------------------------------------------------------
+# The summary recomputed from the saved unit arrays, with code of its own
+
+
+@pytest.mark.parametrize(
+    "variant, oracle, unit_name",
+    [("poshs", "oracle", "poshs_n2"), ("poshs_d050", "oracle_d050", "poshs_d050_n2")],
+)
+def test_the_summary_is_recomputed_from_theunit_arrays(tiny_run, variant, oracle, unit_name):
+    folder, summary, _ = tiny_run
+    unit = unit_arrays(folder, unit_name)
+    test = unit["phase"][0] == 1
+    seeds = range(unit["occupant"].shape[0])
+    per_seed = {name: [] for name in ("accuracy", "f1", "oracle_accuracy", "oracle_f1")}
+    for s in seeds:
+        true = unit["occupant"][s, test].tolist()
+        mapping = unit["entry_to_occupant"][s]
+        predicted = [-1 if entry == -1 else int(mapping[entry]) for entry in unit["identified"][s]]
+        assert predicted == unit["predicted"][s].tolist()  # entries through the pool's mapping
+        accuracy, f1 = hand_scores(true, [predicted[i] for i in np.flatnonzero(test)], 2)
+        oracle_accuracy, oracle_f1 = hand_scores(true, unit["oracle_predicted"][s].tolist(), 2)
+        per_seed["accuracy"].append(accuracy)
+        per_seed["f1"].append(f1)
+        per_seed["oracle_accuracy"].append(oracle_accuracy)
+        per_seed["oracle_f1"].append(oracle_f1)
+    cell, oracle_cell = summary[variant]["2"], summary[oracle]["2"]
+    for ours, key in ((cell, ""), (oracle_cell, "oracle_")):
+        accuracy = np.array(per_seed[key + "accuracy"])
+        f1 = np.array(per_seed[key + "f1"])
+        assert ours["mean_accuracy"]["mean"] == pytest.approx(accuracy.mean(), rel=SAME_SUM)
+        assert ours["mean_f1"]["mean"] == pytest.approx(f1.mean(), rel=SAME_SUM)
+        for i, letter in enumerate("ab"):
+            occupant = ours["per_occupant"][letter]
+            assert occupant["accuracy"]["mean"] == pytest.approx(
+                accuracy[:, i].mean(), rel=SAME_SUM
+            )
+            assert occupant["f1"]["mean"] == pytest.approx(f1[:, i].mean(), rel=SAME_SUM)
+    identified_test = unit["identified"][:, test]
+    assert cell["declared_new_at_test"]["mean"] == pytest.approx((identified_test == -1).mean())
+    assert cell["pool_size"]["mean"] == unit["pool_size"].mean()
+    rewards = unit["occupant_reward"][:, test]
+    assert cell["test_occupant_reward"]["mean"] == pytest.approx(rewards.mean(), rel=SAME_SUM)
+    assert cell["test_th_steps"]["mean"] == pytest.approx(unit["th_steps"][:, test].mean())
+    for ours, curve in ((cell, "belief_true"), (oracle_cell, "oracle_belief_true")):
+        # float32 curves averaged over seeds in float64, stored with 5 decimals
+        expected = np.round(unit[curve].astype(np.float64).mean(0), 5)
+        np.testing.assert_array_equal(ours["belief_in_true_occupant"]["mean"], expected)
+
+
+def test_the_roc_areas_are_the_pairwise_comparison_of_the_unit_scores(tiny_run):
+    folder, summary, _ = tiny_run
+    unit = unit_arrays(folder, "poshs_n2")
+    roc = summary["roc_new_occupant"]
+    for rule in ("jsd", "bayes"):
+        expected = hand_auc(unit[f"{rule}_known"].ravel(), unit[f"{rule}_new"].ravel())
+        assert roc[rule]["auc_pooled"] == pytest.approx(expected, rel=SAME_SUM)
+        assert roc[rule]["auc_per_unit"]["poshs_n2"] == pytest.approx(expected, rel=SAME_SUM)
+
+
+def test_the_new_occupant_scores_leave_out_the_true_occupants_entries(tiny_run):
+    """Scoring an episode against the pool without its occupant's entries can only raise its
+    divergence to the nearest entry and its P(new); where the POSHS identified the occupant
+    (its nearest entry is the occupant's own), the divergence rises strictly."""
+    folder, _, _ = tiny_run
+    unit = unit_arrays(folder, "poshs_n2")
+    test = unit["phase"][0] == 1
+    identified = unit["predicted"][:, test] == unit["occupant"][:, test]
+    assert identified.any()  # the check below has episodes to look at
+    assert np.all(unit["jsd_new"] >= unit["jsd_known"])
+    assert np.all(unit["jsd_new"][identified] > unit["jsd_known"][identified])
+    assert np.all(unit["bayes_new"] >= unit["bayes_known"])
+    assert unit["bayes_new"].mean() > unit["bayes_known"].mean()
+
+
+def test_each_occupant_has_an_entry_and_unused_slots_map_to_no_one(tiny_run):
+    folder, _, _ = tiny_run
+    unit = unit_arrays(folder, "poshs_n2")
+    for mapping, size in zip(unit["entry_to_occupant"], unit["pool_size"], strict=True):
+        assert sorted(set(mapping[mapping >= 0])) == [0, 1]
+        assert (mapping >= 0).sum() <= size  # only entries that exist map to an occupant
+
+
+def test_the_oracle_is_the_ceiling_on_every_seed(tiny_config, tiny_run):
+    folder, _, _ = tiny_run
+    # The oracle knows every occupant's true TH distributions: the ceiling in expectation, not on
+    # each finite sample, so it may trail by luck by one test episode (1 / (N · episodes)).
+    one_episode = 1 / (2 * tiny_config.test_episodes)
+    for name in ("poshs_n2", "poshs_d050_n2"):
+        unit = unit_arrays(folder, name)
+        test = unit["phase"][0] == 1
+        for s in range(unit["occupant"].shape[0]):
+            true = unit["occupant"][s, test].tolist()
+            poshs, _ = hand_scores(true, unit["predicted"][s, test].tolist(), 2)
+            oracle, _ = hand_scores(true, unit["oracle_predicted"][s].tolist(), 2)
+            assert np.mean(oracle) >= np.mean(poshs) - one_episode, (name, s)

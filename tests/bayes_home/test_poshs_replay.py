@@ -1,0 +1,199 @@
+"""The POSHS's wiring, replayed: its end of episode against a plain NumPy reference, and the 4d
+and Bayesian-rule POSHS end to end.
+
+Episodes are played through the public interface (``play_episode`` of ``make_poshs``), ended
+by the controller, and the same steps are replayed through ``tests/bayes_home/reference_poshs``
+(the paper's Algorithms 3 and 4 written as loops). The occupants and the short home are those of
+``test_poshs.py`` (occupants a and c of the paper's occupant model, 60-step timer).
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from bayes_home.config import HomeConfig
+from bayes_home.home import SHS_NONE
+from bayes_home.poshs import PoshsConfig, init_pool, make_poshs, run_poshs
+from bayes_home.shs import PlayedEpisode, play_episode
+from experiments.metrics import map_entries_to_occupants
+from inference.filter import filter_episode, filter_params, init_belief
+from models import Preferences
+from tests.bayes_home import reference_poshs as reference
+
+HOME = HomeConfig(max_steps=60)
+CONFIGS = {
+    "12d_jsd": PoshsConfig(capacity=3),
+    "4d_jsd": PoshsConfig(capacity=3, representation="4d"),
+    "12d_bayes": PoshsConfig(capacity=3, rule="bayes"),
+}
+REPLAYED_EPISODES = 8
+SEED = 0
+# Moments: float32 Welford against float64 NumPy on readings of order 10-60 (as test_poshs.py).
+MOMENT_ATOL = 1e-4
+# Q-tables: float32 sums of a few hundred terms of order 1 against float64: ~1e-6; a wrong
+# weight, a shifted belief or a missed terminal step moves an entry by ≥ 1e-3.
+Q_ATOL = 1e-5
+
+
+@pytest.fixture(scope="module")
+def params(paper_model_trained):
+    return paper_model_trained.params()
+
+
+def _episode_functions(config: PoshsConfig):
+    """Compiled ``play(key, pool, params, occupant, epsilon) -> (episode, steps, traces)`` in
+    shadow mode and ``end(pool, episode, steps, traces, occupant) -> (pool, log)``, learning."""
+    shs = make_poshs(config, HOME)
+    play = jax.jit(play_episode(shs, HOME, applied=False))
+
+    def end(pool, episode, steps, traces, occupant):
+        played = PlayedEpisode(jnp.int32(0), occupant, steps, traces)
+        return shs.end_episode(None, pool, episode, played, True)
+
+    return play, jax.jit(end)
+
+
+def _memory(steps) -> reference.EpisodeMemory:
+    record = jax.tree.map(np.asarray, steps.record)
+    return reference.EpisodeMemory(
+        observation=np.stack([np.asarray(part) for part in steps.observation], -1),
+        action=np.asarray(steps.action),
+        shs_reward=np.asarray(steps.shs_reward, np.float64),
+        next_observation=np.stack([np.asarray(part) for part in steps.next_observation], -1),
+        done=np.asarray(steps.done),
+        active=record.active,
+        activity=record.activity,
+        temperature=record.temperature,
+        humidity=record.humidity,
+        valid=record.valid & record.active,
+    )
+
+
+@jax.jit
+def _probabilities(log_belief):
+    return jnp.exp(log_belief)
+
+
+def _beliefs_before(pool, memory: reference.EpisodeMemory, config: PoshsConfig) -> np.ndarray:
+    """b_t of every step (S, capacity): uniform over the pool's known entries at t = 0, then the
+    public filter's posterior after step t − 1, under ``pool``'s preferences."""
+    active = np.asarray(pool.active)
+    start = active / active.sum()
+    params = filter_params(
+        Preferences(jnp.asarray(pool.mean), jnp.asarray(pool.std)), config.filter
+    )
+    state = init_belief(jnp.log(jnp.asarray(start, jnp.float32)), config.n_activities)
+    _, after = filter_episode(
+        params, memory.activity, memory.temperature, memory.humidity, memory.valid,
+        config.filter, state=state,
+    )  # fmt: skip
+    return np.concatenate([start[None], np.asarray(after, np.float64)[:-1]])
+
+
+def _check_against_reference(config, before, after, log, memory):
+    """The controller's pool after an episode against the reference's, from the same pool."""
+    prior = config.filter.prior
+    expected, entry = reference.pool_step(
+        reference.copy_pool(before), memory, bool(log.declared_new), int(log.updated_entry),
+        config.moving_average, prior.mean_loc, prior.mean_scale, config.filter.std_floor,
+    )  # fmt: skip
+    assert int(log.updated_entry) == entry
+    np.testing.assert_array_equal(np.asarray(after.active), expected.active)
+    np.testing.assert_array_equal(np.asarray(after.seen), expected.seen)
+    np.testing.assert_allclose(np.asarray(after.mean), expected.mean, atol=MOMENT_ATOL)
+    np.testing.assert_allclose(np.asarray(after.std), expected.std, atol=MOMENT_ATOL)
+    # b_t under the updated pool: the controller's preferences, checked just above, so that the
+    # reference's Q update sees the same float32 beliefs.
+    beliefs = _beliefs_before(after, memory, config)
+    expected = reference.q_learning(
+        expected, memory, beliefs, config.learning_rate, config.discount
+    )
+    np.testing.assert_array_equal(np.asarray(after.visits), expected.visits)
+    np.testing.assert_allclose(np.asarray(after.q), expected.q, atol=Q_ATOL)
+    return beliefs
+
+
+def _replay(config, params, pool, episodes):
+    """Play and end each (key, occupant, ε); return [(pool before, pool after, log, memory)]."""
+    play, end = _episode_functions(config)
+    played = []
+    for key, occupant, epsilon in episodes:
+        episode, steps, traces = play(key, pool, params, occupant, epsilon)
+        after, log = end(pool, episode, steps, traces, jnp.int32(occupant))
+        played.append((pool, after, jax.tree.map(np.asarray, log), _memory(steps)))
+        pool = after
+    return played
+
+
+def _schedule(config):
+    """The protocol's first episodes: alternating occupants, ε decaying from 1."""
+    keys = jax.random.split(jax.random.key(SEED), REPLAYED_EPISODES)
+    return [
+        (keys[x], x % 2, max(config.epsilon_min, float(np.exp(-config.epsilon_decay * x / 30))))
+        for x in range(REPLAYED_EPISODES)
+    ]
+
+
+@pytest.fixture(scope="module", params=list(CONFIGS))
+def replayed(request, params):
+    config = CONFIGS[request.param]
+    return config, _replay(config, params, init_pool(config, HOME), _schedule(config))
+
+
+def test_every_replayed_episode_matches_the_reference(replayed):
+    config, played = replayed
+    split_steps = 0
+    for before, after, log, memory in played:
+        beliefs = _check_against_reference(config, before, after, log, memory)
+        split_steps += ((beliefs > 0.01) & (beliefs < 0.99)).any(-1)[memory.active].sum()
+    logs = [log for _, _, log, _ in played]
+    # The replay went through both pool branches and beliefs strictly between 0 and 1, where a
+    # weight set to 1 or taken a step late changes the update.
+    assert logs[0].declared_new and any(not log.declared_new for log in logs)
+    assert split_steps > 0
+
+
+def test_an_episode_over_learned_tables_bootstraps_and_stops_at_the_end(replayed, params, rng):
+    """Random, fully visited Q-tables: max Q(o_{t+1}) is never 0 here, so the terminal step's
+    bootstrap (none after the end) and the α of a revisited entry both show."""
+    config, played = replayed
+    _, pool, _, _ = played[-1]
+    q = rng.normal(size=pool.q.shape).astype(np.float32)
+    pool = pool._replace(q=jnp.asarray(q), visits=jnp.ones_like(pool.visits))
+    [(before, after, log, memory)] = _replay(
+        config, params, pool, [(jax.random.key(SEED + 1), 0, 0.5)]
+    )
+    assert (memory.done & memory.active).any()  # the episode's last real step is in the memory
+    _check_against_reference(config, before, after, log, memory)
+
+
+# ----------------------------------------------------------------------------------------------
+# The 4d and Bayesian-rule POSHS end to end
+
+
+TRAIN_EPISODES = 30
+TEST_EPISODES = 10  # per occupant
+
+
+@pytest.fixture(scope="module", params=["4d_jsd", "12d_bayes"])
+def protocol_run(request, params):
+    config = CONFIGS[request.param]
+    run = jax.jit(run_poshs, static_argnums=(2, 3, 4, 5))
+    out = run(jax.random.key(SEED), params, HOME, config, TRAIN_EPISODES, TEST_EPISODES)
+    return config, jax.tree.map(np.asarray, out)
+
+
+def test_the_poshs_variant_learns_one_entry_per_occupant_and_identifies_them(protocol_run):
+    config, (log, pool) = protocol_run
+    training = log.phase == 0
+    mapping = map_entries_to_occupants(
+        log.updated_entry[training], log.occupant[training], config.capacity, 2
+    )
+    assert int(pool.active.sum()) == 2  # one entry per occupant, the spare slot unused
+    assert sorted(mapping[pool.active]) == [0, 1]
+    test = ~training
+    predicted = np.where(log.identified[test] < 0, -1, mapping[np.maximum(log.identified[test], 0)])
+    # Occupants a and c differ by ≥ 1 °C where a 60-step episode observes them; chance is 0.5.
+    assert (predicted == log.occupant[test]).mean() >= 0.9
+    assert (log.shs_action[test] != SHS_NONE).any()  # the applied SHS did act on its belief
