@@ -3,7 +3,9 @@
 import csv
 import dataclasses
 import json
+import shutil
 
+import numpy as np
 import pytest
 
 from bayes_home.baselines.controller import NeuralShsConfig
@@ -17,6 +19,7 @@ from experiments.exp_bc import (
     units,
 )
 from experiments.paper import PAPER_TABLE1, PAPER_TABLE2
+from tests.experiments.hand_scores import SAME_SUM, hand_scores, unit_arrays
 
 TINY_TRAIN_EPISODES = 8  # network training episodes: enough to exercise learning and the pool
 TINY_TEST_EPISODES = 10  # per occupant; with 20 POSHS episodes the POSHS compile is Exp A's tiny
@@ -95,10 +98,10 @@ def test_restrict_and_unknown_keys(tmp_path):
 def test_summary_has_the_issue_layout(tiny_bc_run):
     _, summary, _ = tiny_bc_run
     cell = summary["lstm"]["2"]["mean_accuracy"]
-    assert set(cell) == {"mean", "ci95"} and 0.0 <= cell["mean"] <= 1.0
+    assert set(cell) == {"mean", "ci95"}
     assert set(summary["rewards"]["2"]) == {"without_shs", "poshs", "lstm"}
     assert set(summary["th_steps"]["2"]) == {"without_shs", "poshs", "lstm"}
-    assert summary["poshs"]["2"]["mean_accuracy"]["mean"] >= 0.0
+    assert set(summary["poshs"]["2"]["mean_accuracy"]) == {"mean", "ci95"}
     assert len(summary["loss"]["2"]["mean"]) == TINY_TRAIN_EPISODES
     assert summary["parameters"]["lstm"] == 146_672  # tests/bayes_home/test_baselines.py
     assert summary["paper"]["table1"]["lstm"]["2"]["mean_accuracy"] == PAPER_TABLE1["lstm"][2][0]
@@ -136,6 +139,68 @@ def test_resuming_reuses_every_unit(tiny_bc_config, tiny_bc_run):
     )
     assert resumed == summary
     assert any("reusing finished unit(s) lstm_n2, poshs_n2, without_shs_n2" in p for p in printed)
+
+
+def test_an_interrupted_run_resumed_gives_the_same_summary(tiny_bc_config, tiny_bc_run, tmp_path):
+    """Interrupted between units: the POSHS and no-SHS units finished, the LSTM's not (unit files
+    are written whole, so an interruption leaves each finished or absent)."""
+    out, summary, _ = tiny_bc_run
+    shutil.copytree(out / "exp_b", tmp_path / "exp_b")
+    (tmp_path / "exp_b" / "units" / "lstm_n2.npz").unlink()
+    (tmp_path / "exp_b" / "summary.json").unlink()
+    printed = []
+    resumed = run_neural_experiment(
+        tiny_bc_config, tmp_path, resume=True, progress=False, echo=printed.append
+    )
+    assert resumed == summary
+    assert any("reusing finished unit(s) poshs_n2, without_shs_n2" in p for p in printed)
+    assert (tmp_path / "exp_b" / "units" / "lstm_n2.npz").exists()  # recomputed
+
+
+def test_the_summary_is_recomputed_from_the_unit_arrays(tiny_bc_run):
+    out, summary, _ = tiny_bc_run
+    folder = out / "exp_b"
+    for shs in ("lstm", "poshs"):
+        unit = unit_arrays(folder, f"{shs}_n2")
+        test = unit["phase"][0] == 1
+        scores = [
+            hand_scores(unit["occupant"][s, test].tolist(), unit["predicted"][s, test].tolist(), 2)
+            for s in range(unit["occupant"].shape[0])
+        ]
+        accuracy, f1 = (np.array([seed[i] for seed in scores]) for i in (0, 1))
+        cell = summary[shs]["2"]
+        assert cell["mean_accuracy"]["mean"] == pytest.approx(accuracy.mean(), rel=SAME_SUM)
+        assert cell["mean_f1"]["mean"] == pytest.approx(f1.mean(), rel=SAME_SUM)
+        for block, name in (("rewards", "occupant_reward"), ("th_steps", "th_steps")):
+            expected = unit[name][:, test].mean()
+            assert summary[block]["2"][shs]["mean"] == pytest.approx(expected, rel=SAME_SUM)
+    alone = unit_arrays(folder, "without_shs_n2")
+    expected = alone["occupant_reward"].mean()
+    assert summary["rewards"]["2"]["without_shs"]["mean"] == pytest.approx(expected, rel=SAME_SUM)
+    lstm = unit_arrays(folder, "lstm_n2")
+    training_loss = lstm["loss"][:, lstm["phase"][0] == 0]
+    expected_loss = np.round(training_loss.astype(np.float64).mean(0), 5)  # as curves are stored
+    np.testing.assert_array_equal(summary["loss"]["2"]["mean"], expected_loss)
+
+
+def test_the_oracle_is_the_ceiling_of_every_controller_on_every_seed(tiny_bc_config, tiny_bc_run):
+    """The oracle of the POSHS unit (true TH distributions, exact posterior) against the POSHS and
+    the LSTM on the same seed's occupants: the ceiling in expectation, not on each finite sample,
+    so a controller may lead by luck by one test episode (1 / (N · episodes))."""
+    out, _, _ = tiny_bc_run
+    one_episode = 1 / (2 * tiny_bc_config.test_episodes)
+    oracle_unit = unit_arrays(out / "exp_b", "poshs_n2")
+    test = oracle_unit["phase"][0] == 1
+    for shs in ("poshs", "lstm"):
+        unit = unit_arrays(out / "exp_b", f"{shs}_n2")
+        shs_test = unit["phase"][0] == 1
+        for s in range(unit["occupant"].shape[0]):
+            true = oracle_unit["occupant"][s, test].tolist()
+            oracle, _ = hand_scores(true, oracle_unit["oracle_predicted"][s].tolist(), 2)
+            ours, _ = hand_scores(
+                unit["occupant"][s, shs_test].tolist(), unit["predicted"][s, shs_test].tolist(), 2
+            )
+            assert np.mean(oracle) >= np.mean(ours) - one_episode, (shs, s)
 
 
 def test_the_cli_refuses_a_config_of_the_other_network(capsys):
