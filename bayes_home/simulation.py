@@ -11,6 +11,7 @@ import numpy as np
 from jax.extend.random import threefry2x32_p
 
 from bayes_home.config import N_ACTIVITIES
+from bayes_home.devices import shard_batch
 from bayes_home.home import StepRecord
 from bayes_home.occupants import TrainedOccupants, episode_metrics, make_batched_rollout
 
@@ -67,13 +68,16 @@ def simulate_chunks(
     Every home gets the key and the result it gets from ``simulate``; a run of at most ``chunk``
     homes is one call of the same shape as ``simulate``'s. Longer runs use chunks of exactly
     ``chunk`` homes (the last padded and cut), so they compile once. Default: ``CHUNK_HOMES``.
+    Each chunk's homes are spread over every device (``bayes_home.devices.shard_batch``).
     """
     chunk = CHUNK_HOMES if chunk is None else chunk
     if not (isinstance(episodes, int) and episodes >= 1):
         raise ValueError(f"episodes = {episodes!r} is not allowed: a whole number ≥ 1")
     n = len(trained.names)
     total = n * episodes
-    rollout = make_batched_rollout(trained.config.home, trained.config.training)
+    rollout = shard_batch(
+        make_batched_rollout(trained.config.home, trained.config.training), (0, None, 0)
+    )
     params = trained.params()
     size = total if total <= chunk else chunk
     for first in range(0, total, size):

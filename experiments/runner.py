@@ -44,6 +44,7 @@ import jax
 import jax.numpy as jnp
 
 from bayes_home.config import HomeConfig, TrainingConfig
+from bayes_home.devices import is_main_process, map_over_devices, shard_batch
 from bayes_home.occupants import (
     TrainedOccupants,
     load_occupants,
@@ -159,7 +160,7 @@ def trained_occupants(
         if stored.config == simulation and stored.seed == seed:
             return stored
     trained = train_occupants(stream_seed("occupants", seed), simulation)
-    if path is not None:
+    if path is not None and is_main_process():
         save_occupants(path, trained)
     return trained
 
@@ -200,8 +201,10 @@ def run_shs_on_seeds(
 ):
     """``protocol(key, home_params, home, config, train_episodes, test_episodes)`` (the POSHS's
     ``run_poshs`` or the networks' ``run_neural_shs``) on every seed at once, each seed's key from
-    ``stream`` and its frozen ``occupants``; returns the protocol's result, leading axis seed."""
-    runner = _vmapped_protocol(protocol, settings.home, config, train_episodes, test_episodes)
+    ``stream`` and its frozen ``occupants``; returns the protocol's result, leading axis seed.
+    The seeds are spread over every device (``bayes_home.devices.shard_batch``)."""
+    vmapped = _vmapped_protocol(protocol, settings.home, config, train_episodes, test_episodes)
+    runner = shard_batch(vmapped, (0, 0))
     return runner(stream_keys(stream, settings.seed_list), stacked_home_params(occupants))
 
 
@@ -296,8 +299,9 @@ def _occupants_needed(
 
 
 def _completed(pending: Sequence[Unit], run: Callable, workers: int) -> Iterator[tuple]:
-    """(unit, result) of each pending unit as it finishes, ``workers`` at a time."""
-    if workers == 1:
+    """(unit, result) of each pending unit as it finishes, ``workers`` at a time (one at a time
+    when many processes run together: their collectives must come in the same order)."""
+    if workers == 1 or jax.process_count() > 1:
         for unit in pending:
             yield run(unit)
         return
@@ -347,19 +351,22 @@ def run_units(
     with tqdm(total=steps, desc=desc, unit="step", disable=not progress) as bar:
         trained: dict[tuple, list[TrainedOccupants]] = {}
         for key, (own, band, n) in needed.items():
-            trained[key] = []
             clothing = f", clo ± {occupant_clothing_spread(own):g}"
-            for seed in settings.seed_list:
+
+            def train(seed, own=own, band=band, n=n, clothing=clothing):
                 bar.set_postfix_str(f"training {n} occupants, d={band}{clothing}, seed {seed}")
-                cache = out / OCCUPANT_CACHE
-                trained[key].append(trained_occupants(own, band, seed, n, cache=cache))
+                occupants = trained_occupants(own, band, seed, n, cache=out / OCCUPANT_CACHE)
                 bar.update()
+                return occupants
+
+            trained[key] = map_over_devices(train, settings.seed_list)  # a seed per device
 
         def run(unit: Unit) -> tuple[Unit, Any]:
             given = trained[_occupant_key(unit, settings)]
             occupants = [first_occupants(t, unit.n_occupants) for t in given]
             result = unit.run(occupants)
-            save_unit(unit_folder / f"{unit.name}.npz", unit.record, result, code)
+            if is_main_process():
+                save_unit(unit_folder / f"{unit.name}.npz", unit.record, result, code)
             return unit, result
 
         for unit, result in _completed(pending, run, workers):
@@ -398,10 +405,13 @@ def run_experiment(
     echo: Callable[[str], None] = print,
 ) -> dict[str, Any]:
     """Run ``experiment``'s units (see ``run_units``) into ``out/<experiment.folder>/``, write
-    its outputs and return its summary (built from every finished unit)."""
+    its outputs and return its summary (built from every finished unit). When many processes
+    run it together (``bayes_home.devices.initialize_distributed``), each computes its share
+    and process 0 alone prints and writes."""
     out = Path(out)
     check_outputs(out, experiment.folder, [unit.name for unit in experiment.units])
     folder = out / experiment.folder
+    main = is_main_process()
     results = run_units(
         experiment.units,
         settings,
@@ -410,20 +420,39 @@ def run_experiment(
         resume=resume,
         selected=units,
         workers=workers,
-        progress=progress,
-        echo=echo,
+        progress=progress and main,
+        echo=echo if main else _silent,
     )
     summary = experiment.summary(results)
+    if main:
+        _write_outputs(experiment, settings, results, summary, folder, command or [], echo)
+    return summary
+
+
+def _silent(_: str) -> None:
+    """The echo of a process that does not print."""
+
+
+def _write_outputs(
+    experiment: Experiment,
+    settings: ExperimentSettings,
+    results: Mapping[str, Any],
+    summary: dict[str, Any],
+    folder: Path,
+    command: list[str],
+    echo: Callable[[str], None],
+) -> None:
+    """``summary.json``, the tables, the figures and ``run.json`` into ``folder``; echo the
+    printed table and what was written."""
     atomic_write(folder / "summary.json", json.dumps(summary, indent=2).encode())
     tables = experiment.tables(summary)
     for name, rows in tables.items():
         atomic_write(folder / name, csv_bytes(rows))
     figure_paths = experiment.figures(summary, results, folder)
     config = settings if experiment.config is None else experiment.config
-    record = run_metadata(dataclasses.asdict(config), settings.seed_list, command or [])
+    record = run_metadata(dataclasses.asdict(config), settings.seed_list, command)
     record["units"] = sorted(results)
     write_run_metadata(folder / "run.json", record)
     echo(experiment.text(summary))
     names = ["summary.json", *tables, *(p.name for p in figure_paths), "run.json"]
     echo(f"wrote {folder}: {', '.join(names)}, units/")
-    return summary

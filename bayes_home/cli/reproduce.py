@@ -116,6 +116,21 @@ def _add_common_options(parser, default_seeds: str, episodes: str) -> None:
         help="episodes each occupant trains alone before the experiment (default 350)",
     )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    hosts = parser.add_argument_group(
+        "many hosts",
+        "every process runs the same command with its own --process-id (or the environment "
+        "variables JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES, JAX_PROCESS_ID); seeds and homes "
+        "are spread over the devices of all hosts; process 0 writes OUT, which all must see",
+    )
+    hosts.add_argument(
+        "--coordinator",
+        metavar="HOST:PORT",
+        help="address of process 0, where JAX's distributed runtime starts its coordinator",
+    )
+    hosts.add_argument(
+        "--process-count", type=int, metavar="N", help="number of processes (hosts) in the run"
+    )
+    hosts.add_argument("--process-id", type=int, metavar="I", help="this process: 0 … N − 1")
 
 
 def _clothing_spread(text: str) -> float:
@@ -287,6 +302,14 @@ def _check_out(out: Path, folders: tuple[str, ...], report: bool = False) -> Non
         check_output_file(out / "report.md", "--out")
 
 
+def _start_distributed(args: argparse.Namespace) -> None:
+    """JAX's distributed runtime from --coordinator, --process-count, --process-id or their
+    environment variables (nothing on one host); before any JAX computation."""
+    from bayes_home.devices import initialize_distributed
+
+    initialize_distributed(args.coordinator, args.process_count, args.process_id)
+
+
 def _run(runner, config, args: argparse.Namespace) -> int:
     """``runner(config, out, resume=…, progress=…, command=…)`` with the options; exit code 0."""
     runner(
@@ -303,6 +326,7 @@ def run_exp_a_command(args: argparse.Namespace) -> int:
     """Resolve the configuration from the TOML file and the options, then run Experiment A."""
     from experiments.exp_a import DEFAULT_CONFIG, load_exp_a_config, run_exp_a
 
+    _start_distributed(args)
     _check_out(args.out, ("exp_a",))
     config = load_exp_a_config(getattr(args, "config", None) or DEFAULT_CONFIG)
     config = config.restrict(occupant_counts=args.occupant_counts, seeds=args.seeds)
@@ -319,6 +343,7 @@ def run_neural_command(args: argparse.Namespace) -> int:
         run_neural_experiment,
     )
 
+    _start_distributed(args)
     _check_out(args.out, (FOLDERS[args.network],))
     config_path = getattr(args, "config", None)
     if config_path is None:
@@ -340,6 +365,7 @@ def run_variability_command(args: argparse.Namespace) -> int:
     from experiments.exp_a import DEFAULT_CONFIG, load_exp_a_config
     from experiments.variability import DEFAULT_LEVELS, FOLDER, VariabilityConfig, run_variability
 
+    _start_distributed(args)
     _check_out(args.out, (FOLDER,))
     experiment = _overrides(args, load_exp_a_config(args.config or DEFAULT_CONFIG))
     config = VariabilityConfig(experiment, args.levels or DEFAULT_LEVELS)
@@ -349,13 +375,16 @@ def run_variability_command(args: argparse.Namespace) -> int:
 
 def run_all_command(args: argparse.Namespace) -> int:
     """Experiments A, B and C into the same folder, then the report."""
+    _start_distributed(args)
     _check_out(args.out, ("exp_a", "exp_b", "exp_c"), report=True)  # all before the first
     run_exp_a_command(args)
     for network in ("lstm", "transformer"):
         run_neural_command(argparse.Namespace(**{**vars(args), "network": network}))
+    from bayes_home.devices import is_main_process
     from experiments.report import write_report
 
-    print(f"wrote {write_report(args.out)}")
+    if is_main_process():
+        print(f"wrote {write_report(args.out)}")
     return 0
 
 
