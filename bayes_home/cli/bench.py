@@ -15,7 +15,9 @@ DESCRIPTION = """\
 Print throughput figures measured on this machine:
   - occupant training episodes per second (independent learners, vmapped), for 1, 64, 1024 homes;
   - frozen-occupant episodes per second (no SHS, vmapped homes), for 1, 64, 1024 homes;
-  - belief-filter updates per second, vmapped over 10,000 homes.
+  - belief-filter updates per second, vmapped over 10,000 homes;
+  - the frozen run of the largest --homes sharded over 1 and over 2 forced host devices (a fresh
+    process each) and the speed-up (bayes_home.devices.device_speedup).
 Compile time is reported apart from run time. Medians over --repeats runs.
 """
 
@@ -35,6 +37,7 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument("--repeats", type=int, default=5, help="timed runs per figure (median)")
     parser.add_argument("--skip-training", action="store_true", help="measure frozen runs only")
+    parser.add_argument("--skip-devices", action="store_true", help="no 1 vs 2 device figure")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.set_defaults(run=run)
 
@@ -140,6 +143,10 @@ def run(args: argparse.Namespace) -> int:
         if not args.skip_training:
             results["training"].append(_training(homes, max(1, args.repeats // 2)))
     results["belief_filter"] = _belief_filter(args.filter_homes, args.repeats)
+    if not args.skip_devices:
+        from bayes_home.devices import device_speedup
+
+        results["devices"] = device_speedup(max(args.homes), args.repeats)
     base = results["frozen"][0]["episodes_per_s"]
     for row in results["frozen"]:
         row["ratio_to_first"] = row["episodes_per_s"] / base
@@ -165,4 +172,11 @@ def run(args: argparse.Namespace) -> int:
         f"belief filter: {row['updates_per_s']:,.0f} updates/s over {row['homes']:,} homes, "
         f"compile {row['compile_s']:.1f} s"
     )
+    if "devices" in results:
+        row = results["devices"]
+        print(
+            f"sharded frozen run of {row['homes']:,} homes: "
+            + ", ".join(f"{n} host device(s) {s:.3f} s" for n, s in row["seconds"].items())
+            + f"; speed-up ×{row['speedup'][2]:.2f} with 2"
+        )
     return 0
