@@ -153,7 +153,9 @@ class SmartHomeEnv(gymnasium.Env):
             raise ValueError(
                 f"action = {action!r} is not allowed: 0 … 4 (incT, decT, incH, decH, none)"
             )
-        self._key, self._state, packed = self._step(self._key, self._state, action, self.params)
+        self._key, self._state, packed = self._step(
+            self._key, self._state, int(action), self.params
+        )  # a Python int whatever the caller's integer type: one compilation
         observation, reward, terminated, truncated, info = self._layout.unpack(np.asarray(packed))
         info = {name: value.item() for name, value in info.items()}
         return observation, float(reward), bool(terminated), bool(truncated), info
