@@ -17,7 +17,9 @@ Print throughput figures measured on this machine:
   - frozen-occupant episodes per second (no SHS, vmapped homes), for 1, 64, 1024 homes;
   - belief-filter updates per second, vmapped over 10,000 homes;
   - the frozen run of the largest --homes sharded over 1 and over 2 forced host devices (a fresh
-    process each) and the speed-up (bayes_home.devices.device_speedup).
+    process each) and the speed-up (bayes_home.devices.device_speedup);
+  - the home as an RL environment, steps per second: the Gymnasium environment (one home), the
+    vector environment and the functional API in one compiled scan, for each --homes.
 Compile time is reported apart from run time. Medians over --repeats runs.
 """
 
@@ -38,6 +40,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--repeats", type=int, default=5, help="timed runs per figure (median)")
     parser.add_argument("--skip-training", action="store_true", help="measure frozen runs only")
     parser.add_argument("--skip-devices", action="store_true", help="no 1 vs 2 device figure")
+    parser.add_argument("--skip-envs", action="store_true", help="no RL-environment figures")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.set_defaults(run=run)
 
@@ -58,6 +61,11 @@ def _timed(function, repeats: int) -> tuple[float, float]:
     return first - median, median
 
 
+def _live_step_ns(run_s: float, live_steps) -> float:
+    """Nanoseconds per live home-step (padding after an episode's end not counted)."""
+    return run_s * 1e9 / max(int(live_steps), 1)
+
+
 def _frozen(homes: int, repeats: int) -> dict:
     import jax
     import jax.numpy as jnp
@@ -72,30 +80,92 @@ def _frozen(homes: int, repeats: int) -> dict:
     keys = jax.random.split(jax.random.key(0), homes)
     occupants = jnp.arange(homes) % len(config.occupants)
     compile_s, run_s = _timed(lambda: rollout(keys, params, occupants).reward, repeats)
-    return {"homes": homes, "compile_s": compile_s, "episodes_per_s": homes / run_s}
+    live = rollout(keys, params, occupants).active.sum()
+    return {
+        "homes": homes,
+        "compile_s": compile_s,
+        "episodes_per_s": homes / run_s,
+        "ns_per_home_step": _live_step_ns(run_s, live),
+    }
 
 
-def _training(homes: int, repeats: int) -> dict:
+def _one_outfit_learners(homes: int):
+    """(config, params, tables) of ``homes`` copies of occupant a in one outfit: one learner
+    per home, tables and comfort with a clothing axis of 1."""
     import jax
     import jax.numpy as jnp
 
     from bayes_home.config import OccupantSpec, SimulationConfig
     from bayes_home.home import home_params
-    from bayes_home.occupants import make_train_chunk
 
-    # One outfit: one learner per home, tables and comfort with a clothing axis of 1.
     config = SimulationConfig(occupants=(OccupantSpec.paper("a", clothing_spread=0.0),))
     single = home_params(config.occupants, config.home, training=config.training)
     params = single._replace(
-        pmv=jnp.repeat(single.pmv, homes, 0),
-        penalty=jnp.repeat(single.penalty, homes, 0),
-        tables=jax.tree.map(lambda table: jnp.repeat(table, homes, 0), single.tables),
+        pmv=jnp.repeat(single.pmv, homes, 0), penalty=jnp.repeat(single.penalty, homes, 0)
     )
+    tables = jax.tree.map(lambda table: jnp.repeat(table, homes, 0), single.tables)
+    return config, params, tables
+
+
+def _training(homes: int, repeats: int) -> dict:
+    import jax
+
+    from bayes_home.occupants import make_train_chunk
+
+    config, params, tables = _one_outfit_learners(homes)
     chunk = make_train_chunk(config)
     keys = jax.random.split(jax.random.key(0), homes).reshape(homes, 1)
     episodes = config.training.chunk_episodes
-    compile_s, run_s = _timed(lambda: chunk(keys, params.tables, params, 0)[1].reward, repeats)
-    return {"homes": homes, "compile_s": compile_s, "episodes_per_s": homes * episodes / run_s}
+    state = {"tables": tables}
+
+    def train():  # the chunk donates its tables: each call trains on from the last one's
+        state["tables"], metrics = chunk(keys, state["tables"], params, 0)
+        state["length"] = metrics.length
+        return metrics.reward
+
+    compile_s, run_s = _timed(train, repeats)
+    return {
+        "homes": homes,
+        "compile_s": compile_s,
+        "episodes_per_s": homes * episodes / run_s,
+        "ns_per_home_step": _live_step_ns(run_s, state["length"].sum()),
+    }
+
+
+def _numpy_reference(repeats: int, episodes: int = 20) -> dict:
+    """ns per live home-step of the plain NumPy loop on one home: frozen and training."""
+    import numpy as np
+
+    from bayes_home.numpy_reference import numpy_episode
+    from bayes_home.occupants import schedule
+
+    config, params, tables = _one_outfit_learners(1)
+    one = {
+        name: np.array(value[0, 0])
+        for name, value in (("pmv", params.pmv), ("penalty", params.penalty))
+    }
+    schedules = np.asarray(params.activity_reward), np.asarray(params.leave_cost)
+    home, training = config.home, config.training
+
+    def run(learning: bool) -> float:
+        rng = np.random.default_rng(0)
+        learner = type(tables)(*(np.array(table[0, 0]) for table in tables))
+        start, steps = time.perf_counter(), 0
+        for episode in range(episodes):
+            alpha, epsilon = (float(v) for v in schedule(training, episode))
+            steps += len(
+                numpy_episode(
+                    rng, home, training, learner, *schedules, one["penalty"], one["pmv"],
+                    epsilon if learning else 0.0, alpha if learning else None,
+                )  # fmt: skip
+            )
+        return (time.perf_counter() - start) * 1e9 / steps
+
+    return {
+        "episodes": episodes,
+        "frozen_ns_per_home_step": statistics.median(run(False) for _ in range(repeats)),
+        "training_ns_per_home_step": statistics.median(run(True) for _ in range(repeats)),
+    }
 
 
 def _belief_filter(homes: int, repeats: int) -> dict:
@@ -147,6 +217,10 @@ def run(args: argparse.Namespace) -> int:
         from bayes_home.devices import device_speedup
 
         results["devices"] = device_speedup(max(args.homes), args.repeats)
+    if not args.skip_envs:
+        from bayes_home.envs.throughput import environment_throughput
+
+        results["environments"] = environment_throughput(args.homes, repeats=args.repeats)
     base = results["frozen"][0]["episodes_per_s"]
     for row in results["frozen"]:
         row["ratio_to_first"] = row["episodes_per_s"] / base
@@ -179,4 +253,11 @@ def run(args: argparse.Namespace) -> int:
             + ", ".join(f"{n} host device(s) {s:.3f} s" for n, s in row["seconds"].items())
             + f"; speed-up ×{row['speedup'][2]:.2f} with 2"
         )
+    for kind, rows in results.get("environments", {}).items():
+        print(f"RL environment, {kind} (bayes_home.envs): steps/s over all homes")
+        for row in rows:
+            print(
+                f"  {row['homes']:>6} homes: {row['steps_per_s']:>12,.0f} steps/s, "
+                f"compile {row['compile_s']:.1f} s"
+            )
     return 0
