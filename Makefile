@@ -7,7 +7,7 @@ export JAX_PLATFORMS ?= cpu
 # its module fixtures are built once); TEST_WORKERS=0 runs them in this process.
 TEST_WORKERS ?= 2
 
-.PHONY: help demo test test-slow lint format bench clean
+.PHONY: help demo test test-slow lint format bench mutants clean
 
 help:
 	@echo "make demo       a small Experiment A (2 occupants, 3 seeds) into runs/exp_a/"
@@ -15,6 +15,7 @@ help:
 	@echo "make test-slow  run the long checks marked 'slow'"
 	@echo "make lint       ruff check and format check"
 	@echo "make bench      print simulation throughput"
+	@echo "make mutants    mutation testing (mutmut) of the POSHS, SHS, filter, novelty, metrics: hours"
 
 $(STAMP): pyproject.toml constraints.txt scripts/find-python.sh
 	@if [ ! -x $(PY) ]; then \
@@ -45,6 +46,23 @@ format: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/bayes-home bench
+
+# make mutants: mutmut over the modules listed in pyproject.toml's [tool.mutmut], in a copy of the
+# working tree (.cache/mutation/, its mutants/ folder kept between runs: mutmut resumes and retests
+# only changed functions), at low priority. The surviving mutants go to .cache/mutation/survivors.txt.
+MUTATION_DIR := .cache/mutation
+MUTATION_STAMP := $(VENV)/.mutation-installed
+MUTATION_WORKERS ?= 1
+
+$(MUTATION_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -c constraints.txt -e '.[test,mutation]'
+	@touch $(MUTATION_STAMP)
+
+mutants: $(MUTATION_STAMP)
+	mkdir -p $(MUTATION_DIR)
+	git ls-files -co --exclude-standard | grep -v '^runs/' | tar -cf - -T - | tar -xf - -C $(MUTATION_DIR)
+	cd $(MUTATION_DIR) && nice -n 19 $(abspath $(VENV))/bin/mutmut run --max-children $(MUTATION_WORKERS); \
+	  $(abspath $(VENV))/bin/mutmut results > survivors.txt; cat survivors.txt
 
 clean:
 	rm -rf $(VENV) .cache .pytest_cache
