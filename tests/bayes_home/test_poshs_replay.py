@@ -135,7 +135,9 @@ def _schedule(config):
     ]
 
 
-@pytest.fixture(scope="module", params=list(CONFIGS))
+# The Bayesian rule changes only the decision, which the reference takes from the log: its run
+# is checked end to end below.
+@pytest.fixture(scope="module", params=["12d_jsd", "4d_jsd"])
 def replayed(request, params):
     config = CONFIGS[request.param]
     return config, _replay(config, params, init_pool(config, HOME), _schedule(config))

@@ -131,5 +131,17 @@ def test_roc_of_separated_scores():
 def test_roc_rejects_missing_classes_and_nan():
     with pytest.raises(ValueError, match="negatives and positives"):
         roc_curve([], [0.5])
-    with pytest.raises(ValueError, match="NaN"):
+    with pytest.raises(ValueError, match="^roc_curve: scores must not be NaN$"):
         roc_curve([np.nan], [0.5])
+    with pytest.raises(ValueError, match="^roc_curve: scores must not be NaN$"):
+        roc_curve([0.5], [0.2, np.nan])
+
+
+def test_roc_curve_of_a_hand_made_case():
+    """Negatives 0.1, 0.4 and positives 0.4, 0.8: each distinct score is a threshold, from the
+    top; at 0.4 the tie counts both the positive and the negative in."""
+    curve = roc_curve([0.1, 0.4], [0.4, 0.8])
+    np.testing.assert_array_equal(curve.thresholds, [np.inf, 0.8, 0.4, 0.1])
+    np.testing.assert_array_equal(curve.true_positive_rate, [0.0, 0.5, 1.0, 1.0])
+    np.testing.assert_array_equal(curve.false_positive_rate, [0.0, 0.0, 0.5, 1.0])
+    assert curve.auc == 0.875  # 3.5 of the 4 pairs: (0.4, 0.4) counts half
