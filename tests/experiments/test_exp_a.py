@@ -10,6 +10,7 @@ import pytest
 
 from bayes_home.config import OccupantSpec, SimulationConfig, TrainingConfig
 from bayes_home.occupants import train_occupants
+from experiments import exp_a_outputs
 from experiments.exp_a import (
     DEFAULT_CONFIG,
     Cell,
@@ -305,3 +306,19 @@ def test_the_oracle_is_the_ceiling_on_every_seed(tiny_config, tiny_run):
             poshs, _ = hand_scores(true, unit["predicted"][s, test].tolist(), 2)
             oracle, _ = hand_scores(true, unit["oracle_predicted"][s].tolist(), 2)
             assert np.mean(oracle) >= np.mean(poshs) - one_episode, (name, s)
+
+
+def test_the_roc_pools_every_units_known_and_new_scores():
+    """Two hand-made units: the ROC's negatives are all the known-occupant scores of both, its
+    positives all the scores with the true occupant left out."""
+    empty = {name: np.zeros(1) for name in PoshsUnitResult._fields}
+    first = PoshsUnitResult(**empty)._replace(
+        jsd_known=np.array([[0.1, 0.4]]), jsd_new=np.array([[0.4, 0.8]])
+    )
+    second = PoshsUnitResult(**empty)._replace(
+        jsd_known=np.array([[0.2], [0.9]]), jsd_new=np.array([[0.5], [0.3]])
+    )
+    pooled = exp_a_outputs.roc([first, second], "jsd")
+    # 16 pairs, positives 0.4, 0.8, 0.5, 0.3 against negatives 0.1, 0.4, 0.2, 0.9: 2.5 + 3 + 3 + 2
+    assert pooled.auc == hand_auc([0.1, 0.4, 0.2, 0.9], [0.4, 0.8, 0.5, 0.3]) == 10.5 / 16
+    assert exp_a_outputs.roc([first], "jsd").auc == 0.875
