@@ -142,19 +142,20 @@ def test_resuming_reuses_every_unit(tiny_bc_config, tiny_bc_run):
 
 
 def test_an_interrupted_run_resumed_gives_the_same_summary(tiny_bc_config, tiny_bc_run, tmp_path):
-    """Interrupted between units: the POSHS and no-SHS units finished, the LSTM's not (unit files
-    are written whole, so an interruption leaves each finished or absent)."""
+    """Interrupted between units: the LSTM and POSHS units finished, the one without an SHS not
+    (unit files are written whole, so an interruption leaves each finished or absent; the
+    cheapest unit is the one left to redo)."""
     out, summary, _ = tiny_bc_run
-    shutil.copytree(out / "exp_b", tmp_path / "exp_b")
-    (tmp_path / "exp_b" / "units" / "lstm_n2.npz").unlink()
+    shutil.copytree(out, tmp_path, dirs_exist_ok=True)  # with the trained occupants' cache
+    (tmp_path / "exp_b" / "units" / "without_shs_n2.npz").unlink()
     (tmp_path / "exp_b" / "summary.json").unlink()
     printed = []
     resumed = run_neural_experiment(
         tiny_bc_config, tmp_path, resume=True, progress=False, echo=printed.append
     )
     assert resumed == summary
-    assert any("reusing finished unit(s) poshs_n2, without_shs_n2" in p for p in printed)
-    assert (tmp_path / "exp_b" / "units" / "lstm_n2.npz").exists()  # recomputed
+    assert any("reusing finished unit(s) lstm_n2, poshs_n2" in p for p in printed)
+    assert (tmp_path / "exp_b" / "units" / "without_shs_n2.npz").exists()  # recomputed
 
 
 def test_the_summary_is_recomputed_from_the_unit_arrays(tiny_bc_run):
