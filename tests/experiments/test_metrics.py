@@ -85,6 +85,26 @@ def test_labels_are_checked():
         map_entries_to_occupants(np.array([3]), np.array([0]), 3, 2)
 
 
+@pytest.mark.parametrize(
+    "entries, occupants, message",
+    [
+        ([0.5], [0], r"^entries: expected a 1-d array of integer labels, got float64$"),
+        ([0], [0.5], r"^occupants: expected a 1-d array of integer labels, got float64$"),
+        ([0, 1], [0], r"^entries \(2,\) and occupants \(1,\) differ$"),
+        ([0], [-1], r"^occupants: values must lie in 0\.\.1$"),
+        ([0], [2], r"^occupants: values must lie in 0\.\.1$"),  # one past the last occupant
+    ],
+)
+def test_the_mapping_refuses_bad_labels_naming_them(entries, occupants, message):
+    with pytest.raises(ValueError, match=message):
+        map_entries_to_occupants(np.array(entries), np.array(occupants), 3, 2)
+
+
+def test_mapped_labels_names_the_identified_labels_it_refuses():
+    with pytest.raises(ValueError, match=r"^identified: expected a 1-d array of integer labels"):
+        mapped_labels(np.array([0.5]), np.array([0]))
+
+
 def test_interval_is_scipys_student_t_interval(rng):
     values = rng.normal(0.8, 0.05, 10)
     interval = interval_over_seeds(values)
