@@ -27,7 +27,7 @@ from bayes_home.envs.functional import (
     make_functional_env,
 )
 from bayes_home.envs.gym_env import SmartHomeEnv
-from bayes_home.envs.household import household, household_config
+from bayes_home.envs.household import build_household, household, household_config
 from bayes_home.envs.throughput import environment_throughput
 from bayes_home.envs.vector import AUTORESET_MODES, SmartHomeVectorEnv
 
@@ -43,6 +43,7 @@ __all__ = [
     "FunctionalEnv",
     "SmartHomeEnv",
     "SmartHomeVectorEnv",
+    "build_household",
     "environment_throughput",
     "household",
     "household_config",

@@ -8,52 +8,22 @@ every ``reset()`` without a seed splits that key, so a seeded reset fixes everyt
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import gymnasium
 import jax
 import numpy as np
 
-from bayes_home.config import OccupantSpec
 from bayes_home.envs.functional import EnvState, make_functional_env
 from bayes_home.envs.host import host_layout, pack
-from bayes_home.envs.household import household, household_config
-from bayes_home.occupants import TrainedOccupants
+from bayes_home.envs.household import build_household
 
-__all__ = ["SmartHomeEnv", "build_household", "key_from_generator"]
+__all__ = ["SmartHomeEnv", "key_from_generator"]
 
 
 def key_from_generator(generator: np.random.Generator) -> jax.Array:
     """A JAX key drawn from a seeded NumPy generator (how a Gymnasium seed becomes a JAX key)."""
     return jax.random.key(int(generator.integers(0, 2**31 - 1)))
-
-
-def build_household(
-    trained: TrainedOccupants | None,
-    occupants: Sequence[str | OccupantSpec] | None,
-    band: float | None,
-    clothing_spread: float | None,
-    training_episodes: int,
-    occupant_seed: int,
-    occupants_file: str | Path | None,
-) -> TrainedOccupants:
-    """The frozen household of an environment: ``trained`` as given, or the occupants described
-    by the other arguments (``household_config``), trained once (``household``)."""
-    if trained is not None:
-        described = {"occupants": occupants, "band": band, "clothing_spread": clothing_spread}
-        given = [name for name, value in described.items() if value is not None]
-        if given:
-            raise ValueError(
-                f"{', '.join(given)} given with trained occupants: pass either trained "
-                "(the household as trained) or the household to train"
-            )
-        return trained
-    config = household_config(
-        ("a", "b") if occupants is None else occupants, band, clothing_spread, training_episodes
-    )
-    return household(config, occupant_seed, occupants_file)
 
 
 class SmartHomeEnv(gymnasium.Env):
@@ -69,29 +39,15 @@ class SmartHomeEnv(gymnasium.Env):
     the home's timer (140 steps). ``reset(options={"occupant": i})`` puts occupant ``i`` (index
     or name) at home; otherwise one is drawn uniformly at every reset.
 
-    The household: ``occupants`` (paper letters and/or ``OccupantSpec``; default ``("a", "b")``),
-    ``band`` (comfort band d), ``clothing_spread`` (day-to-day variability, clo),
-    ``training_episodes`` and ``occupant_seed`` of their training, ``occupants_file`` to keep
-    the trained occupants; or ``trained`` occupants (``train_occupants``) as they are.
+    The household: the keyword arguments of ``bayes_home.envs.household.build_household``
+    (``occupants``, ``band``, ``clothing_spread``, ``training_episodes``, ``occupant_seed``,
+    ``occupants_file``, or ``trained`` occupants as they are).
     """
 
     metadata = {"render_modes": []}
 
-    def __init__(
-        self,
-        occupants: Sequence[str | OccupantSpec] | None = None,
-        band: float | None = None,
-        clothing_spread: float | None = None,
-        reward: str = "imitation",
-        training_episodes: int = 350,
-        occupant_seed: int = 0,
-        occupants_file: str | Path | None = None,
-        trained: TrainedOccupants | None = None,
-    ):
-        self.household = build_household(
-            trained, occupants, band, clothing_spread, training_episodes, occupant_seed,
-            occupants_file,
-        )  # fmt: skip
+    def __init__(self, reward: str = "imitation", **household):
+        self.household = build_household(**household)
         self.reward_kind = reward
         self.functional = make_functional_env(self.household, reward)
         self.params = self.functional.default_params

@@ -15,7 +15,7 @@ from pathlib import Path
 from bayes_home.config import OccupantSpec, SimulationConfig, TrainingConfig
 from bayes_home.occupants import TrainedOccupants, load_occupants, save_occupants, train_occupants
 
-__all__ = ["household", "household_config"]
+__all__ = ["build_household", "household", "household_config"]
 
 
 def household_config(
@@ -66,3 +66,32 @@ def household(
 @functools.cache
 def _trained(config: SimulationConfig, seed: int) -> TrainedOccupants:
     return train_occupants(seed, config)
+
+
+def build_household(
+    *,
+    occupants: Sequence[str | OccupantSpec] | None = None,
+    band: float | None = None,
+    clothing_spread: float | None = None,
+    training_episodes: int = 350,
+    occupant_seed: int = 0,
+    occupants_file: str | Path | None = None,
+    trained: TrainedOccupants | None = None,
+) -> TrainedOccupants:
+    """The frozen household of an environment (its keyword arguments): ``trained`` occupants as
+    they are, or the household ``household_config(occupants, band, clothing_spread,
+    training_episodes)`` describes (occupants a and b by default), trained from ``occupant_seed``
+    once (``household``, with ``occupants_file``)."""
+    if trained is not None:
+        described = {"occupants": occupants, "band": band, "clothing_spread": clothing_spread}
+        given = [name for name, value in described.items() if value is not None]
+        if given:
+            raise ValueError(
+                f"{', '.join(given)} given with trained occupants: pass either trained "
+                "(the household as trained) or the household to train"
+            )
+        return trained
+    config = household_config(
+        ("a", "b") if occupants is None else occupants, band, clothing_spread, training_episodes
+    )
+    return household(config, occupant_seed, occupants_file)

@@ -12,7 +12,6 @@ behaves exactly as a ``SmartHomeEnv`` reset with that seed (and without one afte
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any, NamedTuple
 
 import gymnasium
@@ -22,16 +21,15 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from bayes_home.config import OccupantSpec
 from bayes_home.envs.functional import (
     RESET_INFO_NAMES,
     EnvState,
     FunctionalEnv,
     make_functional_env,
 )
-from bayes_home.envs.gym_env import build_household, key_from_generator
+from bayes_home.envs.gym_env import key_from_generator
 from bayes_home.envs.host import host_layout, pack
-from bayes_home.occupants import TrainedOccupants
+from bayes_home.envs.household import build_household
 
 __all__ = ["AUTORESET_MODES", "SmartHomeVectorEnv", "VectorStep"]
 
@@ -96,22 +94,17 @@ def _make_step(env: FunctionalEnv, mode: AutoresetMode):
 class SmartHomeVectorEnv(gymnasium.vector.VectorEnv):
     """``num_envs`` homes of one household, stepped together; the agent is every home's SHS.
 
-    Spaces, rewards, info and the household's arguments are those of ``SmartHomeEnv``, batched:
-    observations ``(num_envs, 4)`` int32, actions ``(num_envs,)`` in 0 … 4.
+    Spaces, rewards, info and the household's keyword arguments (``build_household``) are those of
+    ``SmartHomeEnv``, batched: observations ``(num_envs, 4)`` int32, actions ``(num_envs,)`` in
+    0 … 4.
     """
 
     def __init__(
         self,
         num_envs: int = 1,
-        occupants: Sequence[str | OccupantSpec] | None = None,
-        band: float | None = None,
-        clothing_spread: float | None = None,
         reward: str = "imitation",
-        training_episodes: int = 350,
-        occupant_seed: int = 0,
-        occupants_file: str | Path | None = None,
-        trained: TrainedOccupants | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        **household,
     ):
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs = {num_envs!r} is not allowed: a whole number ≥ 1")
@@ -121,10 +114,7 @@ class SmartHomeVectorEnv(gymnasium.vector.VectorEnv):
                 f"autoreset_mode = {autoreset_mode!r} is not allowed: one of "
                 f"{[mode.value for mode in AUTORESET_MODES]} (AutoresetMode.NEXT_STEP, SAME_STEP)"
             )
-        self.household = build_household(
-            trained, occupants, band, clothing_spread, training_episodes, occupant_seed,
-            occupants_file,
-        )  # fmt: skip
+        self.household = build_household(**household)
         self.num_envs = int(num_envs)
         self.autoreset_mode = allowed[autoreset_mode]
         self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": []}
