@@ -14,7 +14,8 @@ EXAMPLES = {m["name"]: m["code"] for m in EXAMPLE.finditer(README.read_text(enco
 
 
 def test_the_readme_has_its_examples():
-    assert "own-controller" in EXAMPLES, sorted(EXAMPLES)
+    for name in ("own-controller", "rl-environment", "rl-functional"):
+        assert name in EXAMPLES, sorted(EXAMPLES)
 
 
 @pytest.mark.parametrize("name", sorted(EXAMPLES))
