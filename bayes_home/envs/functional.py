@@ -17,6 +17,7 @@ Who is home is drawn uniformly from the household at every reset and reported on
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable
 from typing import NamedTuple
@@ -107,13 +108,18 @@ def _reset_info(home: HomeConfig, state: EnvState) -> dict[str, jax.Array]:
     return dict(zip(RESET_INFO_NAMES, values, strict=True))
 
 
-def make_functional_env(occupants: TrainedOccupants, reward: str = "imitation") -> FunctionalEnv:
+def make_functional_env(
+    occupants: TrainedOccupants, reward: str = "imitation", shadow: bool = False
+) -> FunctionalEnv:
     """The functional environment of a household of frozen occupants, rewarded by ``reward``
-    (one of ``REWARDS``). ``default_params`` holds these occupants; params of another household
-    trained with the same configuration fit too."""
+    (one of ``REWARDS``). With ``shadow`` the agent's actions are scored, not applied (SPEC §4:
+    how the paper's SHSs train). ``default_params`` holds these occupants; params of another
+    household trained with the same configuration fit too."""
     if reward not in REWARDS:
         raise ValueError(f"reward = {reward!r} is not allowed: one of {list(REWARDS)}")
-    home_config = occupants.config.home
+    if not isinstance(shadow, bool):
+        raise ValueError(f"shadow = {shadow!r} is not allowed: True or False")
+    home_config = dataclasses.replace(occupants.config.home, shs_applied=not shadow)
     home = make_home(home_config, occupants.config.training)
     n_occupants = len(occupants.config.occupants)
 

@@ -31,7 +31,8 @@ class SmartHomeEnv(gymnasium.Env):
 
     Observation ``MultiDiscrete([3, nT, nH, 7])``: activity, T grid index, H grid index, what the
     occupant did last (``OCCUPANT_ACTIONS`` index, 6 at the episode's start); never who is home.
-    Action ``Discrete(5)``: incT, decT, incH, decH, none (applied before the occupant acts).
+    Action ``Discrete(5)``: incT, decT, incH, decH, none, applied before the occupant acts, or
+    with ``shadow=True`` scored and not applied (how the paper's SHSs train).
     Reward ``reward="imitation"`` (the paper's SHS reward: 0 when the agent pressed what the
     occupant pressed, else −1) or ``"occupant"`` (the occupant's own reward). ``info`` holds the
     true occupant index and clothing level (for scoring), both rewards and the TH in °C / %RH.
@@ -46,10 +47,10 @@ class SmartHomeEnv(gymnasium.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, reward: str = "imitation", **household):
+    def __init__(self, reward: str = "imitation", shadow: bool = False, **household):
         self.household = build_household(**household)
         self.reward_kind = reward
-        self.functional = make_functional_env(self.household, reward)
+        self.functional = make_functional_env(self.household, reward, shadow)
         self.params = self.functional.default_params
         self.action_space = self.functional.action_space()
         self.observation_space = self.functional.observation_space()

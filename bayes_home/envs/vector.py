@@ -94,15 +94,16 @@ def _make_step(env: FunctionalEnv, mode: AutoresetMode):
 class SmartHomeVectorEnv(gymnasium.vector.VectorEnv):
     """``num_envs`` homes of one household, stepped together; the agent is every home's SHS.
 
-    Spaces, rewards, info and the household's keyword arguments (``build_household``) are those of
-    ``SmartHomeEnv``, batched: observations ``(num_envs, 4)`` int32, actions ``(num_envs,)`` in
-    0 … 4.
+    Spaces, rewards, ``shadow``, info and the household's keyword arguments (``build_household``)
+    are those of ``SmartHomeEnv``, batched: observations ``(num_envs, 4)`` int32, actions
+    ``(num_envs,)`` in 0 … 4.
     """
 
     def __init__(
         self,
         num_envs: int = 1,
         reward: str = "imitation",
+        shadow: bool = False,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **household,
     ):
@@ -118,7 +119,7 @@ class SmartHomeVectorEnv(gymnasium.vector.VectorEnv):
         self.num_envs = int(num_envs)
         self.autoreset_mode = allowed[autoreset_mode]
         self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": []}
-        self.functional = make_functional_env(self.household, reward)
+        self.functional = make_functional_env(self.household, reward, shadow)
         self.params = self.functional.default_params
         self.occupant_names = self.household.names
         self.single_action_space = self.functional.action_space()

@@ -148,6 +148,23 @@ def test_a_seeded_reset_fixes_every_later_episode(small_trained):
     assert len(starts) > 1  # who is home and dressed how is drawn per seed
 
 
+def test_in_shadow_mode_the_agent_is_scored_not_applied(small_trained):
+    """The TH the occupant meets is the same whatever the agent presses; its imitation reward
+    still follows what it pressed."""
+    shadow = SmartHomeEnv(trained=small_trained, shadow=True)
+    actions = _random_actions(6, EPISODE_STEPS)
+    pressing = _episode(shadow, actions, seed=6)
+    quiet = _episode(shadow, np.full(EPISODE_STEPS, SHS_NONE), seed=6)
+    assert len(pressing) == len(quiet)
+    for a, b in zip(pressing, quiet, strict=True):
+        np.testing.assert_array_equal(a[0], b[0])  # the same observations, step by step
+    for a, b in zip(pressing[1:], quiet[1:], strict=True):
+        assert a[4]["occupant_reward"] == b[4]["occupant_reward"]
+    assert [step[1] for step in pressing[1:]] != [step[1] for step in quiet[1:]]  # scored
+    with pytest.raises(ValueError, match="shadow = 'yes' is not allowed: True or False"):
+        SmartHomeEnv(trained=small_trained, shadow="yes")
+
+
 @pytest.mark.parametrize(("occupant", "index"), [("b", 1), (0, 0), (np.int64(1), 1)])
 def test_reset_can_choose_who_is_home(small_trained, occupant, index):
     env = SmartHomeEnv(trained=small_trained)
