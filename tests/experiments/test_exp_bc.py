@@ -216,3 +216,28 @@ def test_the_cli_help_lists_the_outputs(capsys):
     text = capsys.readouterr().out
     for name in ("summary.json", "table1_lstm.csv", "fig4_th_steps.png", "fig5_loss.png"):
         assert name in text
+
+
+@pytest.mark.slow
+def test_experiment_c_interrupted_before_its_network_resumes_to_the_same_summary(tmp_path):
+    """Experiment C (Transformer) interrupted after its POSHS and no-SHS units: the Transformer's
+    unit, recomputed on resume, gives the same summary as the uninterrupted run."""
+    config = NeuralExperimentConfig(
+        seeds=1,
+        train_episodes=TINY_TRAIN_EPISODES,
+        test_episodes=TINY_TEST_EPISODES,
+        poshs_train_episodes=20,
+        occupant_counts=(2,),
+        neural=NeuralShsConfig(network="transformer"),
+    )
+    quiet = {"progress": False, "echo": lambda _: None}
+    uninterrupted = run_neural_experiment(config, tmp_path / "full", **quiet)
+    shutil.copytree(tmp_path / "full", tmp_path / "resumed")
+    (tmp_path / "resumed" / "exp_c" / "units" / "transformer_n2.npz").unlink()
+    (tmp_path / "resumed" / "exp_c" / "summary.json").unlink()
+    printed = []
+    resumed = run_neural_experiment(
+        config, tmp_path / "resumed", resume=True, progress=False, echo=printed.append
+    )
+    assert resumed == uninterrupted
+    assert any("reusing finished unit(s) poshs_n2, without_shs_n2" in p for p in printed)

@@ -130,7 +130,14 @@ def test_the_sweep_writes_its_summary_table_and_figure(tiny_sweep):
         assert list(summary[method]) == ["0", "0.2"]
         for level in ("0", "0.2"):
             accuracy = summary[method][level]["2"]["mean_accuracy"]
-            assert 0 <= accuracy["mean"] <= 1 and accuracy["ci95"] == [None, None]  # one seed
+            assert accuracy["ci95"] == [None, None]  # one seed
+    # The oracle is the ceiling at every spread, in expectation: one test episode of slack.
+    one_episode = 1 / (2 * TINY.test_episodes)
+    for level in ("0", "0.2"):
+        oracle, poshs = (
+            summary[m][level]["2"]["mean_accuracy"]["mean"] for m in ("oracle", "poshs")
+        )
+        assert oracle >= poshs - one_episode, level
     assert (folder / FIGURE).read_bytes().startswith(PNG_SIGNATURE)
     with open(folder / "variability.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
