@@ -122,6 +122,16 @@ def test_interval_of_curves_is_taken_per_point_and_one_seed_has_no_bounds(rng):
     assert interval_over_seeds(curves[:, 3]).high == pytest.approx(interval.high[3], rel=1e-12)
     single = interval_over_seeds([0.7])
     assert single.mean == 0.7 and np.isnan(single.low) and np.isnan(single.high)
+    one_seed = interval_over_seeds(curves[:1])  # a curve from one seed: a NaN band, as floats
+    assert one_seed.low.dtype == one_seed.high.dtype == np.float64
+    assert one_seed.low.shape == (7,) and np.isnan(one_seed.low).all()
+
+
+@pytest.mark.parametrize("confidence", [0.0, 1.0, 1.5])
+def test_interval_refuses_a_confidence_outside_zero_one(confidence):
+    message = rf"^confidence={confidence!r}: allowed a probability in \(0, 1\)$"
+    with pytest.raises(ValueError, match=message):
+        interval_over_seeds([0.5, 0.7], confidence=confidence)
 
 
 @pytest.mark.parametrize("values", [[], [0.5, np.nan]])
