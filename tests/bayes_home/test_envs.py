@@ -111,9 +111,9 @@ def test_the_imitation_reward_follows_the_paper_rule(small_trained, seed):
 
 
 def test_the_occupant_reward_is_the_occupants_own(small_trained):
-    imitation = _episode(SmartHomeEnv(trained=small_trained), _random_actions(2, 140), seed=2)
-    occupant_env = SmartHomeEnv(trained=small_trained, reward="occupant")
-    occupant = _episode(occupant_env, _random_actions(2, 140), seed=2)
+    actions = _random_actions(2, EPISODE_STEPS)
+    imitation = _episode(SmartHomeEnv(trained=small_trained), actions, seed=2)
+    occupant = _episode(SmartHomeEnv(trained=small_trained, reward="occupant"), actions, seed=2)
     assert len(imitation) == len(occupant)  # same seed and actions: the same episode
     for (_, reward, _, _, info), (_, _, _, _, same) in zip(
         occupant[1:], imitation[1:], strict=True
@@ -144,7 +144,7 @@ def test_a_seeded_reset_fixes_every_later_episode(small_trained):
 
     first, again = two_episodes(5), two_episodes(5)
     assert all(same(a, b) for a, b in zip(first, again, strict=True))
-    starts = {tuple(_episode(env, actions, seed=s)[0][4].values()) for s in range(10)}
+    starts = {tuple(env.reset(seed=s)[1].values()) for s in range(10)}
     assert len(starts) > 1  # who is home and dressed how is drawn per seed
 
 
