@@ -2,10 +2,11 @@
 
 A batched computation whose elements do not interact (a ``vmap`` over seeds or homes) runs on
 a 1-D mesh over ``jax.devices()`` with ``jax.shard_map``: the batch is padded to a multiple of
-the device count (the last element repeated), each device runs the function on its slice, and
-the padding is cut off the gathered result. On one device the function is called unchanged, so
-results are bit-identical to an unsharded run; on many, each element is computed by the same
-per-element program, so they are identical too (``tests/bayes_home/test_devices.py``).
+the device count (the last element repeated; at least ``MIN_PER_DEVICE`` per device), each
+device runs the function on its slice, and the padding is cut off the gathered result. On one
+device the function is called unchanged, so results are bit-identical to an unsharded run; on
+many, each element goes through the same per-element program, and the results are those of one
+device (checked in ``tests/bayes_home/test_devices.py`` and on Experiment A's summary).
 
 Many hosts: every process runs the same command; ``initialize_distributed`` starts JAX's own
 distributed runtime (``jax.distributed.initialize``) from flags or the environment variables
@@ -30,6 +31,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 __all__ = [
     "BATCH_AXIS",
+    "MIN_PER_DEVICE",
     "DISTRIBUTED_VARIABLES",
     "batch_mesh",
     "device_speedup",
@@ -37,11 +39,16 @@ __all__ = [
     "is_main_process",
     "map_over_devices",
     "pad_batch",
+    "padded_size",
     "shard_batch",
     "time_sharded_rollout",
 ]
 
 BATCH_AXIS = "batch"  # the one axis of the mesh: seeds or homes
+# Elements per device at least. With one, XLA drops the size-1 batch axis and fuses the program
+# otherwise: measured, the POSHS's beliefs of Experiment A (2 seeds on 2 devices) then differed
+# from one device's in the last bit (2.4e-7); with two or more per device they are identical.
+MIN_PER_DEVICE = 2
 # What initialize_distributed reads when no flag is given (JAX itself reads only the first).
 DISTRIBUTED_VARIABLES = ("JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES", "JAX_PROCESS_ID")
 
@@ -49,6 +56,12 @@ DISTRIBUTED_VARIABLES = ("JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES", "JAX_PR
 def batch_mesh(devices: Sequence[jax.Device] | None = None) -> Mesh:
     """A 1-D mesh named ``BATCH_AXIS`` over ``devices`` (default: every device of every host)."""
     return Mesh(np.asarray(jax.devices() if devices is None else devices), (BATCH_AXIS,))
+
+
+def padded_size(size: int, device_count: int) -> int:
+    """The batch ``size`` rounded up to a multiple of ``device_count``, at least
+    ``MIN_PER_DEVICE`` elements per device."""
+    return max(MIN_PER_DEVICE, math.ceil(size / device_count)) * device_count
 
 
 def pad_batch(tree, size: int):
@@ -125,7 +138,7 @@ def shard_batch(function: Callable, in_axes: Sequence[int | None]) -> Callable:
             raise ValueError(f"{len(args)} arguments given for in_axes = {in_axes!r}")
         batched = [arg for arg, axis in zip(args, in_axes, strict=True) if axis == 0]
         size = jax.tree.leaves(batched)[0].shape[0]
-        padded = math.ceil(size / len(devices)) * len(devices)
+        padded = padded_size(size, len(devices))
         mapped, mesh = _sharded(function, in_axes, devices)
         batch, whole = (NamedSharding(mesh, PartitionSpec(spec)) for spec in (BATCH_AXIS, None))
         placed = [

@@ -17,11 +17,13 @@ import pytest
 
 from bayes_home.devices import (
     BATCH_AXIS,
+    MIN_PER_DEVICE,
     batch_mesh,
     initialize_distributed,
     is_main_process,
     map_over_devices,
     pad_batch,
+    padded_size,
     shard_batch,
 )
 from bayes_home.occupants import save_occupants, train_occupants
@@ -179,6 +181,15 @@ def test_pad_batch_repeats_the_last_element_of_every_leaf():
     assert pad_batch(tree, 3) is not None and pad_batch(tree, 3)["a"] is tree["a"]
     with pytest.raises(ValueError, match="a batch of 3 cannot be padded to 2"):
         pad_batch(tree, 2)
+
+
+@pytest.mark.parametrize(
+    ("size", "device_count", "expected"),
+    [(3, 2, 4), (5, 2, 6), (4, 2, 4), (1, 2, 4), (2, 2, 4), (9, 8, 16), (17, 8, 24)],
+)
+def test_the_batch_is_padded_to_whole_slices_of_at_least_two(size, device_count, expected):
+    assert padded_size(size, device_count) == expected
+    assert expected % device_count == 0 and expected // device_count >= MIN_PER_DEVICE
 
 
 @pytest.mark.parametrize("in_axes", [(None, None), (1, 0), ()])
