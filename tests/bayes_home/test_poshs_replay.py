@@ -80,23 +80,23 @@ def _beliefs_before(pool, memory: reference.EpisodeMemory, config: PoshsConfig) 
     public filter's posterior after step t − 1, under ``pool``'s preferences."""
     active = np.asarray(pool.active)
     start = active / active.sum()
-    params = filter_params(
-        Preferences(jnp.asarray(pool.mean), jnp.asarray(pool.std)), config.filter
-    )
+    reading = config.for_home(HOME).filter  # as the controller reads: its home's grid
+    params = filter_params(Preferences(jnp.asarray(pool.mean), jnp.asarray(pool.std)), reading)
     state = init_belief(jnp.log(jnp.asarray(start, jnp.float32)), config.n_activities)
     _, after = filter_episode(
-        params, memory.activity, memory.temperature, memory.humidity, memory.valid,
-        config.filter, state=state,
+        params, memory.activity, memory.temperature, memory.humidity, memory.valid, reading,
+        state=state,
     )  # fmt: skip
     return np.concatenate([start[None], np.asarray(after, np.float64)[:-1]])
 
 
 def _check_against_reference(config, before, after, log, memory):
     """The controller's pool after an episode against the reference's, from the same pool."""
-    prior = config.filter.prior
+    reading = config.for_home(HOME).filter
+    prior = reading.prior
     expected, entry = reference.pool_step(
         reference.copy_pool(before), memory, bool(log.declared_new), int(log.updated_entry),
-        config.moving_average, prior.mean_loc, prior.mean_scale, config.filter.std_floor,
+        config.moving_average, prior.mean_loc, prior.mean_scale, reading.floor,
     )  # fmt: skip
     assert int(log.updated_entry) == entry
     np.testing.assert_array_equal(np.asarray(after.active), expected.active)
