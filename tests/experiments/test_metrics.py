@@ -100,6 +100,20 @@ def test_the_mapping_refuses_bad_labels_naming_them(entries, occupants, message)
         map_entries_to_occupants(np.array(entries), np.array(occupants), 3, 2)
 
 
+@pytest.mark.parametrize(
+    "true, predicted, message",
+    [
+        ([0.5], [0], r"^true: expected a 1-d array of integer labels, got float64$"),
+        ([0], [0.5], r"^predicted: expected a 1-d array of integer labels, got float64$"),
+        ([0], [2], r"^predicted: labels must lie in -1\.\.1$"),  # one past the last occupant
+    ],
+)
+def test_scores_refuse_bad_labels_naming_them(true, predicted, message):
+    for score in (accuracy_per_occupant, f1_per_occupant):
+        with pytest.raises(ValueError, match=message):
+            score(np.array(true), np.array(predicted), 2)
+
+
 def test_mapped_labels_names_the_identified_labels_it_refuses():
     with pytest.raises(ValueError, match=r"^identified: expected a 1-d array of integer labels"):
         mapped_labels(np.array([0.5]), np.array([0]))
