@@ -12,11 +12,18 @@ occupants' activity-0 temperature means. From the draws:
 - LOO (PSIS) over episodes of the 12d model (one preference per activity) against the 4d model
   (one per occupant), from the per-episode factor ``episode_log_likelihood``.
 
+Readings on a grid (``models.ReadingGrid``: the home's, or found in a log by
+``inference.readings.reading_grid``) are fitted with the discretised likelihood and no sd floor;
+the continuous Gaussian model (with its floor) is then fitted too and joins the LOO comparison
+as "12d continuous". Its per-episode densities are turned into probabilities of the readings'
+cells (times the cell area, step_T x step_H, per valid reading), so both score the same events.
+
 Chains start from a data-driven point (episodes split into quantile groups of their mean
 temperature, jittered per chain): started from the prior, a two-occupant chain can settle in a
 mode where one occupant explains every episode and the other sits unused at its prior.
 """
 
+import dataclasses
 import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -39,6 +46,7 @@ from models import (
     EpisodeBatch,
     PreferencePrior,
     Preferences,
+    ReadingGrid,
     activity_index,
     episode_log_likelihood,
     occupant_model,
@@ -47,6 +55,7 @@ from models import (
 __all__ = [
     "CHAIN_METHODS",
     "CI_PROB",
+    "CONTINUOUS",
     "IDENTITY_VARIABLE",
     "PREFERENCE_VARIABLES",
     "DiagnosticsResult",
@@ -69,6 +78,10 @@ CI_PROB = 0.94  # [choice] credible interval of summaries and plots (ArviZ's for
 PREFERENCE_VARIABLES = ("temperature_mean", "temperature_std", "humidity_mean", "humidity_std")
 IDENTITY_VARIABLE = "identity_probability"
 _INIT_JITTER = 0.05  # relative spread of the chains' starting points around the data-driven one
+# [choice] (°C, %RH) smallest starting sd when the prior has no floor (grid readings): a tenth of
+# the home's steps; readings of one value would otherwise start a chain at sd 0, log(0) = -inf.
+_START_STD = (0.1, 0.5)
+CONTINUOUS = "12d continuous"  # the LOO table's name of the continuous model beside a grid's
 
 
 @dataclass(frozen=True)
@@ -108,6 +121,7 @@ class DiagnosticsResult(NamedTuple):
     posterior_4d: xr.DataTree
     summary: pd.DataFrame
     loo: pd.DataFrame
+    grid: ReadingGrid | None = None  # the readings' grid the models were fitted on, if any
 
 
 def _check_episodes(episodes: EpisodeBatch, n_occupants: int) -> None:
@@ -140,7 +154,7 @@ def initial_preferences(
     rows = np.asarray(activity_index(episodes.activity, n_activities))
     episode_temperature = np.where(mask, readings[..., 0], 0.0).sum(1) / mask.sum(1)
     groups = np.array_split(np.argsort(episode_temperature, kind="stable"), n_occupants)
-    floor = np.asarray(prior.std_floor)
+    floor = _start_floor(prior)
     mean = np.empty((n_occupants, n_activities, 2))
     std = np.empty((n_occupants, n_activities, 2))
     for occupant, group in enumerate(groups):
@@ -154,6 +168,11 @@ def initial_preferences(
             std[occupant, row] = np.maximum(values.std(0), 1.1 * floor)
     order = np.argsort(mean[:, 0, 0], kind="stable")
     return Preferences(mean=mean[order], std=std[order])
+
+
+def _start_floor(prior: PreferencePrior) -> np.ndarray:
+    """The smallest sd a chain may start from: the prior's floor, or ``_START_STD`` without one."""
+    return np.maximum(np.asarray(prior.std_floor), _START_STD)
 
 
 def _site_values(preferences: Preferences) -> dict[str, np.ndarray]:
@@ -178,7 +197,7 @@ def _chain_initial_params(
     With several chains every site has a leading chain axis; numpyro expects a single chain's
     starting point without one, so with ``num_chains == 1`` that chain's point is returned as is.
     """
-    floor = np.asarray(config.prior.std_floor)
+    floor = _start_floor(config.prior)
     per_chain = []
     for chain_key in jax.random.split(key, config.num_chains):
         key_mean, key_std = jax.random.split(chain_key)
@@ -201,11 +220,13 @@ def fit_nuts(
     n_occupants: int,
     n_activities: int = N_ACTIVITIES,
     config: NutsConfig = NutsConfig(),
+    grid: ReadingGrid | None = None,
 ) -> MCMC:
     """NUTS on the episodes with identities marginalised and occupants ordered; the fitted MCMC.
 
-    ``n_activities`` is 3 (12d) or 1 (4d). Raises ValueError on fewer episodes than occupants or
-    an episode without valid observations.
+    ``n_activities`` is 3 (12d) or 1 (4d); ``grid``: the readings' grid (discretised
+    likelihood) or None (Gaussian densities). Raises ValueError on fewer episodes than occupants
+    or an episode without valid observations.
     """
     _check_episodes(episodes, n_occupants)
     # Only the episodes are traced arguments (jit_model_args): a refit on other data of the same
@@ -217,6 +238,7 @@ def fit_nuts(
         prior=config.prior,
         marginalize_identity=True,
         order_occupants=True,
+        grid=grid,
     )
     key_init, key_run = jax.random.split(key)
     start = initial_preferences(episodes, n_occupants, n_activities, config.prior)
@@ -248,17 +270,20 @@ def posterior_preferences(tree: xr.DataTree) -> Preferences:
     return Preferences(mean=stacked("mean"), std=stacked("std"))
 
 
-@jax.jit
-def _draw_log_likelihoods(flat: Preferences, episodes: EpisodeBatch) -> Array:
+@functools.partial(jax.jit, static_argnames="grid")
+def _draw_log_likelihoods(flat: Preferences, episodes: EpisodeBatch, grid) -> Array:
     """``episode_log_likelihood`` for each of the flattened draws, (n_draws, n_episodes, N)."""
-    return jax.vmap(episode_log_likelihood, in_axes=(0, None))(flat, episodes)
+    return jax.vmap(episode_log_likelihood, in_axes=(0, None, None))(flat, episodes, grid)
 
 
-def occupant_log_likelihoods(preferences: Preferences, episodes: EpisodeBatch) -> Array:
+def occupant_log_likelihoods(
+    preferences: Preferences, episodes: EpisodeBatch, grid: ReadingGrid | None = None
+) -> Array:
     """Log-likelihood of each episode under each occupant, per posterior draw.
 
     ``preferences`` arrays (*draws, n_occupants, n_activities, 2); returns
-    (*draws, n_episodes, n_occupants), the model's ``episode_log_likelihood`` at every draw.
+    (*draws, n_episodes, n_occupants), the model's ``episode_log_likelihood`` at every draw
+    (cell probabilities on ``grid``, densities without one).
     """
     mean = jnp.asarray(preferences.mean)
     std = jnp.asarray(preferences.std)
@@ -266,7 +291,7 @@ def occupant_log_likelihoods(preferences: Preferences, episodes: EpisodeBatch) -
     flat = Preferences(
         mean=mean.reshape(-1, *mean.shape[-3:]), std=std.reshape(-1, *std.shape[-3:])
     )
-    log_likelihood = _draw_log_likelihoods(flat, episodes)
+    log_likelihood = _draw_log_likelihoods(flat, episodes, grid)
     return log_likelihood.reshape(*draw_shape, *log_likelihood.shape[-2:])
 
 
@@ -284,12 +309,21 @@ def marginal_episode_log_likelihood(occupant_log_likelihood: Array) -> Array:
 
 
 def to_datatree(
-    mcmc: MCMC, episodes: EpisodeBatch, episode_ids, n_activities: int = N_ACTIVITIES
+    mcmc: MCMC,
+    episodes: EpisodeBatch,
+    episode_ids,
+    n_activities: int = N_ACTIVITIES,
+    grid: ReadingGrid | None = None,
+    log_cell_area: float = 0.0,
 ) -> xr.DataTree:
     """ArviZ DataTree of a fitted ``fit_nuts``: posterior (the four preference variables over
     (occupant, activity), the sampler's own sites, and ``identity_probability`` over
     (episode, occupant)), sample stats, the per-episode ``log_likelihood`` and the observations
-    (``observed_data``: temperature, humidity NaN where not valid; activity)."""
+    (``observed_data``: temperature, humidity NaN where not valid; activity).
+
+    ``grid`` is the one the model was fitted on (recorded in the posterior's attributes);
+    ``log_cell_area`` is added per valid reading to the stored log-likelihood (a continuous
+    model's densities as cell probabilities, for LOO against a grid model)."""
     n_occupants = int(mcmc.get_samples()["temperature_std"].shape[-2])
     activity_coords = list(range(n_activities)) if n_activities > 1 else ["all"]
     coords = {
@@ -302,7 +336,7 @@ def to_datatree(
     dims["temperature_mean_rest"] = ["occupant", "activity_rest"]
     coords["activity_rest"] = activity_coords[1:]
     tree = arviz.from_numpyro(mcmc, coords=coords, dims=dims)
-    per_occupant = occupant_log_likelihoods(posterior_preferences(tree), episodes)
+    per_occupant = occupant_log_likelihoods(posterior_preferences(tree), episodes, grid)
     identity = np.exp(np.asarray(identity_log_posterior(per_occupant)))
     posterior = tree["posterior"].to_dataset()
     posterior[IDENTITY_VARIABLE] = xr.DataArray(
@@ -311,12 +345,16 @@ def to_datatree(
         coords={"episode": coords["episode"], "occupant": coords["occupant"]},
         attrs={"description": "posterior probability of each episode's occupant, per draw"},
     )
+    if grid is not None:
+        posterior.attrs["reading_grid"] = [*grid.low, *grid.high, *grid.step]
     tree["posterior"] = xr.DataTree(posterior)
+    readings = np.asarray(episodes.mask).sum(1)
     log_likelihood = xr.Dataset(
         {
             "episode_log_likelihood": (
                 ("chain", "draw", "episode"),
-                np.asarray(marginal_episode_log_likelihood(per_occupant)),
+                np.asarray(marginal_episode_log_likelihood(per_occupant))
+                + log_cell_area * readings,
             )
         },
         coords={
@@ -363,17 +401,34 @@ def run_diagnostics(
     episode_ids,
     n_occupants: int,
     config: NutsConfig = NutsConfig(),
+    grid: ReadingGrid | None = None,
 ) -> DiagnosticsResult:
-    """Fit the 12d and the 4d model by NUTS, summarise the 12d one, compare both by LOO."""
+    """Fit the 12d and the 4d model by NUTS, summarise the 12d one, compare both by LOO.
+
+    With ``grid`` both are the discretised models without an sd floor, and the continuous 12d
+    model (``config.prior``'s floor) is fitted as well and compared beside them.
+    """
+    fitted = dataclasses.replace(
+        config, prior=dataclasses.replace(config.prior, std_floor=(0.0, 0.0))
+    )
+    fitted = config if grid is None else fitted
     trees = {}
     for key_fit, (name, n_activities) in zip(
         jax.random.split(key, len(REPRESENTATIONS)), REPRESENTATIONS.items(), strict=True
     ):
-        mcmc = fit_nuts(key_fit, episodes, n_occupants, n_activities, config)
-        trees[name] = to_datatree(mcmc, episodes, episode_ids, n_activities)
+        mcmc = fit_nuts(key_fit, episodes, n_occupants, n_activities, fitted, grid)
+        trees[name] = to_datatree(mcmc, episodes, episode_ids, n_activities, grid)
+    if grid is not None:
+        mcmc = fit_nuts(jax.random.fold_in(key, len(REPRESENTATIONS)), episodes, n_occupants,
+                        N_ACTIVITIES, config)  # fmt: skip
+        log_cell_area = float(np.log(grid.step[0]) + np.log(grid.step[1]))
+        trees[CONTINUOUS] = to_datatree(
+            mcmc, episodes, episode_ids, N_ACTIVITIES, log_cell_area=log_cell_area
+        )
     return DiagnosticsResult(
         posterior=trees["12d"],
         posterior_4d=trees["4d"],
         summary=preference_summary(trees["12d"]),
         loo=compare_representations(trees),
+        grid=grid,
     )

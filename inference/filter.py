@@ -52,6 +52,8 @@ from models import (
     ReadingGrid,
     activity_index,
     floor_std,
+    grid_index,
+    grid_point_log_probabilities,
     nig_log_predictive,
     observation_log_likelihood,
 )
@@ -124,11 +126,15 @@ class FilterConfig:
 class FilterParams(NamedTuple):
     """Pool as the filter sees it; arrays of shape (n_occupants, n_activities, 2).
 
-    ``preferences`` with std floored; ``nig`` the conjugate NIG of each pool entry.
+    ``preferences`` with std floored; ``nig`` the conjugate NIG of each pool entry;
+    ``point_log_probabilities``, for the plug-in filter on a grid, each entry's log probability of
+    every grid point: (n_occupants, n_activities, n_points) for temperature, then humidity. A step
+    then looks its reading's point up (the nearest one) instead of computing its cell.
     """
 
     preferences: Preferences
     nig: NormalInverseGamma
+    point_log_probabilities: tuple[Array, Array] | None = None
 
 
 class BeliefState(NamedTuple):
@@ -144,7 +150,10 @@ def filter_params(preferences: Preferences, config: FilterConfig = FilterConfig(
         mean=jnp.asarray(preferences.mean), std=floor_std(preferences.std, config.floor)
     )
     nig = nig_from_preferences(floored, config.prior.nig(), config.pseudo_count)
-    return FilterParams(preferences=floored, nig=nig)
+    tables = None
+    if config.grid is not None and config.likelihood == "plugin":
+        tables = grid_point_log_probabilities(floored.mean, floored.std, config.grid)
+    return FilterParams(preferences=floored, nig=nig, point_log_probabilities=tables)
 
 
 def init_belief(occupants: int | Array, n_activities: int = N_ACTIVITIES) -> BeliefState:
@@ -171,6 +180,15 @@ def _step_log_likelihood(
     config: FilterConfig,
 ) -> Array:
     """Log-likelihood (n_occupants,) of one observation given the episode so far."""
+    if params.point_log_probabilities is not None:
+        row = activity_index(activity, params.preferences.mean.shape[1])
+        log_likelihood = sum(
+            table[:, row, grid_index(reading, config.grid, v)]
+            for v, (table, reading) in enumerate(
+                zip(params.point_log_probabilities, (temperature, humidity), strict=True)
+            )
+        )
+        return jnp.where(valid, log_likelihood, 0.0)
     if config.likelihood == "plugin":
         return observation_log_likelihood(
             params.preferences, activity, temperature, humidity, valid, config.grid

@@ -10,6 +10,8 @@ Two ranges per variable:
 
 A pool's std is refused above ``MAX_STD``: wider than the whole physical range it says nothing,
 and its variance (std**2) would overflow float32 from about 1.8e19 on.
+
+``reading_grid`` tells whether a log's readings lie on a grid (as the home's do) and which.
 """
 
 from __future__ import annotations
@@ -18,7 +20,23 @@ from types import MappingProxyType
 
 import numpy as np
 
-__all__ = ["MAX_STD", "MODEL_RANGE", "PHYSICAL_RANGE", "UNITS", "outside", "unusual_readings"]
+from models import ReadingGrid
+
+__all__ = [
+    "MAX_STD",
+    "MODEL_RANGE",
+    "PHYSICAL_RANGE",
+    "UNITS",
+    "outside",
+    "reading_grid",
+    "unusual_readings",
+]
+
+# [choice] A variable's readings are on a grid when they take at most this share of distinct
+# values (continuous sensor readings are almost all distinct) and at most MAX_GRID_POINTS points.
+MAX_DISTINCT_SHARE = 0.5
+MAX_GRID_POINTS = 1000
+GRID_TOLERANCE = 1e-4  # |reading - nearest grid point| allowed, as a share of the step
 
 UNITS = MappingProxyType({"temperature": "°C", "humidity": "%RH"})
 PHYSICAL_RANGE = MappingProxyType(
@@ -60,3 +78,34 @@ def unusual_readings(name: str, values: np.ndarray, lines: np.ndarray) -> str | 
         f"the comfort model is meant for (first: line {int(lines[first])}, {values[first]:g}); "
         "kept"
     )
+
+
+def _axis_grid(values: np.ndarray) -> tuple[float, float, float] | None:
+    """(low, high, step) of the grid ``values`` lie on, or None if they look continuous."""
+    distinct = np.unique(values)
+    if distinct.size < 2 or distinct.size > MAX_DISTINCT_SHARE * values.size:
+        return None
+    # float32 logs: round the gaps to 6 significant digits before taking the smallest
+    step = float(np.min(np.round(np.diff(distinct), 6)))
+    low, high = float(distinct[0]), float(distinct[-1])
+    points = (distinct - low) / step
+    if (high - low) / step + 1 > MAX_GRID_POINTS or np.any(
+        np.abs(points - np.round(points)) > GRID_TOLERANCE
+    ):
+        return None
+    return low, float(low + step * np.round((high - low) / step)), step
+
+
+def reading_grid(temperature, humidity, mask=None) -> ReadingGrid | None:
+    """The grid a log's valid readings (°C, %RH) lie on: each variable's lowest and highest value
+    and the smallest gap between its values, when every value is a whole number of gaps from the
+    lowest and few values repeat often (``MAX_DISTINCT_SHARE``); None when either variable looks
+    continuous. The log's range is the grid's: a reading beyond it was never seen."""
+    temperature, humidity = np.asarray(temperature, float), np.asarray(humidity, float)
+    mask = np.ones(temperature.shape, bool) if mask is None else np.asarray(mask, bool)
+    mask = mask & np.isfinite(temperature) & np.isfinite(humidity)
+    axes = [_axis_grid(values[mask]) for values in (temperature, humidity)]
+    if any(axis is None for axis in axes):
+        return None
+    (t_low, t_high, t_step), (h_low, h_high, h_step) = axes
+    return ReadingGrid(low=(t_low, h_low), high=(t_high, h_high), step=(t_step, h_step))

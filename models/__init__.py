@@ -5,6 +5,8 @@ from models.grid import (
     ReadingGrid,
     discretised_normal_log_prob,
     discretised_student_t_log_prob,
+    grid_index,
+    grid_point_log_probabilities,
 )
 from models.preferences import (
     HUMIDITY,
@@ -47,6 +49,8 @@ __all__ = [
     "activity_index",
     "discretised_normal_log_prob",
     "discretised_student_t_log_prob",
+    "grid_index",
+    "grid_point_log_probabilities",
     "episode_batch",
     "episode_log_likelihood",
     "floor_std",

@@ -26,6 +26,8 @@ __all__ = [
     "ReadingGrid",
     "discretised_normal_log_prob",
     "discretised_student_t_log_prob",
+    "grid_index",
+    "grid_point_log_probabilities",
 ]
 
 # A scale below this share of the step is raised to it before dividing: the cell holding the
@@ -128,6 +130,30 @@ def discretised_student_t_log_prob(
     a, b = jnp.where(mirrored, -b, a), jnp.where(mirrored, -a, b)
     mass = _student_t_cdf(b, df) - _student_t_cdf(a, df)
     return jnp.log(jnp.maximum(mass, jnp.finfo(mass.dtype).tiny))
+
+
+def grid_point_log_probabilities(mean, std, grid: ReadingGrid) -> tuple[Array, Array]:
+    """Log probability of every grid point under Gaussians ``mean``, ``std`` of shape (..., 2):
+    (temperature table (..., n_points(0)), humidity table (..., n_points(1))). A lookup in these
+    tables is ``discretised_normal_log_prob`` of a grid reading, without its arithmetic."""
+    return tuple(
+        discretised_normal_log_prob(
+            jnp.asarray(grid.points(v), jnp.result_type(float)),
+            jnp.asarray(mean)[..., v, None],
+            jnp.asarray(std)[..., v, None],
+            grid.low[v],
+            grid.high[v],
+            grid.step[v],
+        )  # fmt: skip
+        for v in range(2)
+    )
+
+
+def grid_index(value, grid: ReadingGrid, variable: int) -> Array:
+    """Index of the grid point nearest to ``value`` (clipped to the ends; int32)."""
+    position = (value - grid.low[variable]) / grid.step[variable]
+    index = jnp.round(jnp.where(jnp.isfinite(position), position, 0.0))
+    return jnp.clip(index, 0, grid.n_points(variable) - 1).astype(jnp.int32)
 
 
 class DiscretisedNormal(dist.Distribution):

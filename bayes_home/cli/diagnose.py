@@ -1,6 +1,7 @@
 """``bayes-home diagnose``: NUTS on a step log's episodes, ArviZ summaries, plots and LOO."""
 
 import argparse
+import json
 import os
 from pathlib import Path
 
@@ -8,8 +9,18 @@ import jax
 import matplotlib.pyplot as plt
 import pandas as pd
 
+from bayes_home.config import GridConfig
+from bayes_home.provenance import record_describes_log
 from bayes_home.steplog import read_step_log, step_log_to_episodes
-from inference.diagnostic_plots import plot_posterior, plot_ppc, plot_trace
+from inference.diagnostic_plots import (
+    PPC_BAND,
+    grid_ppc,
+    plot_grid_ppc,
+    plot_posterior,
+    plot_ppc,
+    plot_trace,
+    ppc_coverage,
+)
 from inference.diagnostics import CHAIN_METHODS, CI_PROB, NutsConfig, run_diagnostics
 from inference.files import (
     check_output_folder,
@@ -17,6 +28,7 @@ from inference.files import (
     output_target,
     replace_with_temporary,
 )
+from inference.readings import reading_grid
 
 __all__ = ["OUTPUT_FILES", "add_parser", "run_diagnose", "write_outputs"]
 
@@ -31,7 +43,16 @@ Writes into DIR (created if needed), all or nothing:
   trace.png      traces and per-chain densities
   posterior.png  marginal posteriors with their HDI
   ppc.png        posterior predictive check: observed vs replicated T and H per activity
-  loo.csv        PSIS-LOO over episodes: 12d (per-activity) against 4d (one preference) model
+                 (readings on a grid: the share at each grid point against the replicates'
+                 90% band; continuous readings: empirical CDFs)
+  loo.csv        PSIS-LOO over episodes: 12d (per-activity) against 4d (one preference) model,
+                 and on a grid also the continuous Gaussian 12d model ("12d continuous")
+
+Readings on a grid (the home's 1 °C and 5 %RH steps; --readings auto takes it from the log's
+run record LOG.run.json written by simulate, else finds it in the log: every value a whole
+number of steps apart, each repeated) are fitted with the
+discretised likelihood, each reading scored by the probability of its grid cell, and no sd
+floor; continuous readings keep the Gaussian density and its floor (0.5 °C, 1 %RH).
 
 The identities are unknown to the model (marginalised); occupants are ordered by their
 activity-0 mean temperature, so occupant 0 is the one preferring the coolest activity 0.
@@ -48,14 +69,15 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def write_outputs(result, key, episodes, out_dir: str | os.PathLike) -> list[Path]:
+def write_outputs(result, key, episodes, out_dir: str | os.PathLike, ppc=None) -> list[Path]:
     """Render every output, then move them into ``out_dir`` together.
 
     Each file is first written to a temporary name beside its target; only when all six exist
     are they renamed (``replace_with_temporary``) to their final names. On an error the
     temporaries are removed and no output file is created or replaced. Modes and symlinks as
     ``atomic_write``: a new file gets ``0o666 & ~umask``, a replaced one keeps its mode, a
-    symlink's target is replaced (its temporary staged in the target's folder).
+    symlink's target is replaced (its temporary staged in the target's folder). ``ppc``: the
+    grid PPC's statistics (``grid_ppc``) to draw, if the readings lie on a grid.
     """
     out_dir = Path(out_dir)
     staged: dict[str, Path] = {}
@@ -67,7 +89,7 @@ def write_outputs(result, key, episodes, out_dir: str | os.PathLike) -> list[Pat
     figures = {
         "trace.png": plot_trace(result.posterior),
         "posterior.png": plot_posterior(result.posterior),
-        "ppc.png": plot_ppc(key, result.posterior, episodes),
+        "ppc.png": plot_ppc(key, result.posterior, episodes) if ppc is None else plot_grid_ppc(ppc),
     }
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -108,9 +130,11 @@ def run_diagnose(args: argparse.Namespace) -> int:
         chain_method=args.chain_method,
         progress_bar=not args.no_progress,
     )
+    grid, source = _readings_grid(args.readings, episodes, args.log)
     key_fit, key_ppc = jax.random.split(jax.random.key(args.seed))
-    result = run_diagnostics(key_fit, episodes, episode_ids, n_occupants, config)
-    written = write_outputs(result, key_ppc, episodes, args.out)
+    result = run_diagnostics(key_fit, episodes, episode_ids, n_occupants, config, grid)
+    ppc = None if grid is None else grid_ppc(key_ppc, result.posterior, episodes, grid)
+    written = write_outputs(result, key_ppc, episodes, args.out, ppc)
     with pd.option_context("display.width", 120, "display.max_rows", None):
         print(result.summary.round(3).to_string())
         print()
@@ -118,8 +142,49 @@ def run_diagnose(args: argparse.Namespace) -> int:
     worst = float(result.summary["r_hat"].max())
     verdict = "converged" if worst <= 1.01 else "NOT converged (r_hat > 1.01): run longer"
     print(f"\nmax r_hat {worst:.4f}: {verdict}")
+    if grid is None:
+        print(f"readings: continuous, Gaussian densities ({source})")
+    else:
+        inside, total = ppc_coverage(ppc)
+        steps = f"{grid.step[0]:g} °C and {grid.step[1]:g} %RH"
+        print(f"readings: on a grid of {steps}, {source} (discretised likelihood, no sd floor)")
+        print(
+            f"PPC: {inside} of {total} grid points with data ({inside / max(total, 1):.0%}) "
+            f"inside the replicates' {PPC_BAND:.0%} band"
+        )
     print(f"wrote {', '.join(str(path) for path in written)}")
     return 0
+
+
+def _recorded_home_grid(log_path: Path):
+    """The home's grid from the log's run record (``LOG.run.json`` of ``simulate``), if the
+    record exists and describes this very log; else None."""
+    record_path = Path(log_path).with_suffix(".run.json")
+    if not record_describes_log(record_path, log_path):
+        return None
+    try:
+        grid = json.loads(record_path.read_text())["config"]["home"]["grid"]
+        return GridConfig(**grid).reading_grid()
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def _readings_grid(readings: str, episodes, log_path) -> tuple[object, str]:
+    """(the readings' grid or None, where it came from) for ``--readings`` auto/grid/continuous:
+    the home's grid of the log's run record, else the grid found in the log's values."""
+    if readings == "continuous":
+        return None, "--readings continuous"
+    recorded = _recorded_home_grid(log_path)
+    if recorded is not None:
+        return recorded, "the home's grid, from the log's run record"
+    grid = reading_grid(episodes.temperature, episodes.humidity, episodes.mask)
+    if grid is None and readings == "grid":
+        raise ValueError(
+            "--readings grid: the log has no run record naming its home's grid and its "
+            "temperature and humidity do not show one (each takes ≥ 2 values, a whole number of "
+            "steps apart, each repeated); use --readings auto or continuous"
+        )
+    return grid, ("found in the log's values" if grid is not None else "no grid in the log")
 
 
 def add_parser(subparsers) -> None:
@@ -158,6 +223,13 @@ def add_parser(subparsers) -> None:
         choices=CHAIN_METHODS,
         default="sequential",
         help="run chains one after another (default, fastest on CPU) or vectorised",
+    )
+    parser.add_argument(
+        "--readings",
+        choices=("auto", "grid", "continuous"),
+        default="auto",
+        help="likelihood of the readings: auto (default: grid if the log's readings lie on one), "
+        "grid (discretised, no sd floor) or continuous (Gaussian densities with the floor)",
     )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     parser.set_defaults(run=run_diagnose)

@@ -1,0 +1,121 @@
+"""Readings on a grid: finding a log's grid, and the discretised model's NUTS fit, PPC and LOO."""
+
+import jax
+import numpy as np
+import pytest
+
+from inference.diagnostic_plots import (
+    grid_ppc,
+    plot_grid_ppc,
+    ppc_coverage,
+    replicate_observations,
+)
+from inference.diagnostics import CONTINUOUS, NutsConfig, run_diagnostics
+from inference.readings import reading_grid
+from models import Preferences, ReadingGrid, episode_batch
+
+HOME_GRID = ReadingGrid(low=(15.0, 30.0), high=(29.0, 70.0), step=(1.0, 5.0))
+N_EPISODES, STEPS_PER_ACTIVITY = 16, 20
+LABELS = np.arange(N_EPISODES) % 2
+MEAN = np.array(
+    [
+        [[24.4, 50.0], [22.8, 50.0], [21.6, 45.0]],
+        [[26.2, 50.0], [24.1, 55.0], [22.3, 50.0]],
+    ]
+)
+# Temperature spread of about a grid step; humidity never leaves one grid point (sd ~0), as the
+# home's occupants, who are nearly indifferent to humidity, behave.
+STD = np.broadcast_to(np.array([0.7, 0.05]), MEAN.shape)
+# Small chains: what is checked (floor-free sd, PPC, LOO order) is far beyond their noise.
+SMALL = NutsConfig(num_chains=1, num_draws=200, num_warmup=200)
+pytestmark = pytest.mark.filterwarnings("ignore:Estimated shape parameter of Pareto")
+
+
+def test_reading_grid_of_home_like_values():
+    rng = np.random.default_rng(0)
+    temperature = rng.integers(18, 27, size=(10, 30)).astype(float)
+    humidity = 5.0 * rng.integers(8, 12, size=(10, 30))
+    grid = reading_grid(temperature, humidity)
+    assert grid.step == (1.0, 5.0)
+    assert grid.low == (temperature.min(), humidity.min())
+    assert grid.high == (temperature.max(), humidity.max())
+    # float32 values of the same grid, and NaN or masked readings, change nothing
+    spoiled = temperature.astype(np.float32)
+    spoiled[0, 0] = np.nan
+    assert reading_grid(spoiled, humidity, np.ones(humidity.shape, bool)) == grid
+
+
+@pytest.mark.parametrize(
+    "case", ["continuous", "one humidity value", "off the grid", "too many points"]
+)
+def test_reading_grid_none_when_the_values_show_no_grid(case):
+    rng = np.random.default_rng(1)
+    temperature = rng.integers(18, 27, size=400).astype(float)
+    humidity = 5.0 * rng.integers(8, 12, size=400)
+    if case == "continuous":
+        temperature = rng.normal(22.0, 1.0, size=400)
+    elif case == "one humidity value":
+        humidity = np.full(400, 50.0)  # the step cannot be seen in one value
+    elif case == "off the grid":
+        temperature[:5] += 0.3
+    else:
+        temperature = np.concatenate([[0.0, 2000.0], np.repeat([1.0], 398)])
+    assert reading_grid(temperature, humidity) is None
+
+
+@pytest.fixture(scope="module")
+def grid_episodes():
+    activity = np.repeat(np.arange(3), STEPS_PER_ACTIVITY)[None].repeat(N_EPISODES, 0)
+    template = episode_batch(activity, np.zeros(activity.shape), np.zeros(activity.shape))
+    preferences = Preferences(mean=MEAN, std=STD)
+    return replicate_observations(jax.random.key(3), preferences, LABELS, template, HOME_GRID)
+
+
+@pytest.fixture(scope="module")
+def grid_result(grid_episodes):
+    return run_diagnostics(jax.random.key(4), grid_episodes, range(N_EPISODES), 2, SMALL, HOME_GRID)
+
+
+def test_replicated_grid_readings_are_grid_points(grid_episodes):
+    for v, name in enumerate(("temperature", "humidity")):
+        values = np.asarray(getattr(grid_episodes, name))
+        assert np.all(np.isin(values, HOME_GRID.points(v)))
+
+
+def test_grid_model_needs_no_floor(grid_result):
+    """Humidity never leaves its grid point: its sd posterior goes well below the continuous
+    model's 1 %RH floor, and the temperature sd is found near the truth (0.7 °C)."""
+    summary = grid_result.summary
+    humidity_std = summary.loc[[i for i in summary.index if i.startswith("humidity_std")], "mean"]
+    assert humidity_std.max() < 0.6  # a point mass's sd is bounded by the cell, not by a floor
+    temperature_std = summary.loc[
+        [i for i in summary.index if i.startswith("temperature_std")], "mean"
+    ]
+    # 320 readings of each occupant: the sd of each (occupant, activity) within ~30 %
+    np.testing.assert_allclose(temperature_std, 0.7, rtol=0.3)
+    recorded = grid_result.posterior["posterior"].attrs["reading_grid"]
+    assert list(recorded) == [*HOME_GRID.low, *HOME_GRID.high, *HOME_GRID.step]
+
+
+def test_loo_compares_the_discretised_and_the_continuous_model(grid_result):
+    """On grid data the discretised 12d model predicts the readings better than the continuous
+    one (whose densities are scored as cell probabilities), by many standard errors."""
+    loo = grid_result.loo
+    assert set(loo.index) == {"12d", "4d", CONTINUOUS}
+    assert loo.index[0] == "12d"
+    difference = loo.loc[CONTINUOUS, "elpd_diff"]
+    assert difference < -4 * loo.loc[CONTINUOUS, "dse"]
+
+
+def test_grid_ppc_covers_the_observed_shares(grid_result, grid_episodes):
+    """Data drawn from the model itself: the observed share at each grid point with data lies
+    inside the replicates' 90 % band at about 90 % of the points or more."""
+    ppc = grid_ppc(jax.random.key(5), grid_result.posterior, grid_episodes, HOME_GRID)
+    inside, total = ppc_coverage(ppc)
+    assert total >= 12  # every activity and variable has data at one point at least
+    assert inside / total >= 0.8  # 90 % band: a few points may fall out by chance
+    for name in ("temperature", "humidity"):
+        for shares in ppc.observed[name]:
+            assert shares.sum() == pytest.approx(1.0)
+    figure = plot_grid_ppc(ppc)
+    assert "grid points" in figure.texts[0].get_text()
