@@ -43,7 +43,9 @@ __all__ = [
     "load_occupants",
     "make_batched_rollout",
     "make_rollout",
+    "learner_tables",
     "make_train_chunk",
+    "occupant_tables",
     "run_frozen",
     "save_occupants",
     "config_differences",
@@ -102,7 +104,11 @@ def episode_metrics(records: StepRecord) -> EpisodeMetrics:
 
 
 def make_train_chunk(config: SimulationConfig) -> Callable:
-    """A jitted function training every occupant (vmapped) for one chunk of episodes."""
+    """``chunk(keys, tables, params, first_episode) -> (tables, metrics)``: every learner (one
+    per occupant and clothing level, vmapped) trained for one chunk of episodes, compiled.
+
+    ``keys`` (n, C); ``tables`` in the layout of ``learner_tables``; metrics (n, C, episodes).
+    """
     home, training = config.home, config.training
     if training.random_start:
         home = dataclasses.replace(home, grid=dataclasses.replace(home.grid, random_reset=True))
@@ -147,30 +153,39 @@ def make_train_chunk(config: SimulationConfig) -> Callable:
         return jax.lax.scan(run_episode, tables, (keys, episodes))
 
     def train_chunk(keys, tables, params, first_episode):
-        """keys (n, C); tables and params with leading axes (occupant, clothing level)."""
+        """keys (n, C); tables (n, C, 1, 1, …) and params.pmv, params.penalty (n, C, …)."""
 
-        # Learners, one per occupant and clothing level, run one after another (lax.map), not
-        # vmapped: a vmapped scatter into a batch of Q-tables copies the whole batch at every
-        # update, which made 64 learners 5× slower than one; each learner's own tables are
-        # updated in place.
-        def train_learner(inputs):
-            key, tables, pmv, penalty = inputs
-            new_tables, metrics = train_one(
-                key,
-                jax.tree.map(lambda table: table[None, None], tables),
-                params._replace(pmv=pmv[None, None], penalty=penalty[None, None]),
-                first_episode,
-            )
-            return jax.tree.map(lambda table: table[0, 0], new_tables), metrics
+        # Learners, one per occupant and clothing level, are vmapped: they step together, each
+        # on its own tables and keys, so each learner's result is that of training it alone.
+        # Its tables keep occupant and clothing axes of 1 (what the home indexes) in and out of
+        # the chunk: a reshape to or from them made XLA copy every table at each chunk.
+        def train_learner(key, tables, pmv, penalty):
+            local = params._replace(pmv=pmv[None, None], penalty=penalty[None, None])
+            return train_one(key, tables, local, first_episode)
 
-        lead = keys.shape
-        flat = jax.tree.map(
-            lambda a: a.reshape(-1, *a.shape[2:]), (keys, tables, params.pmv, params.penalty)
-        )
-        new_tables, metrics = jax.lax.map(train_learner, flat)
-        return jax.tree.map(lambda a: a.reshape(*lead, *a.shape[1:]), (new_tables, metrics))
+        batched = jax.vmap(jax.vmap(train_learner))  # over occupants, then clothing levels
+        return batched(keys, tables, params.pmv, params.penalty)
 
-    return jax.jit(train_chunk)
+    compiled = jax.jit(train_chunk, donate_argnums=1)
+
+    def run_chunk(keys, tables, params, first_episode):
+        """``(tables, metrics)`` after one chunk. ``tables`` (in ``learner_tables`` layout) is
+        donated: its buffers are updated in place and must not be used again. ``params.tables``
+        is ignored."""
+        return compiled(keys, tables, params._replace(tables=None), first_episode)
+
+    return run_chunk
+
+
+def learner_tables(tables: OccupantTables) -> OccupantTables:
+    """Tables (n, C, …) as the training chunk takes them: (n, C, 1, 1, …), each learner's own
+    tables with occupant and clothing axes of 1."""
+    return jax.tree.map(lambda table: table[:, :, None, None], tables)
+
+
+def occupant_tables(tables: OccupantTables) -> OccupantTables:
+    """The inverse of ``learner_tables``: (n, C, 1, 1, …) → (n, C, …)."""
+    return jax.tree.map(lambda table: table[:, :, 0, 0], tables)
 
 
 def _disturbance(key, rate: float):
@@ -195,7 +210,7 @@ def train_occupants(
     params = home_params(config.occupants, config.home, training=training)
     lead = params.pmv.shape[:2]
     chunk = make_train_chunk(config)
-    tables = params.tables
+    tables = learner_tables(params.tables)
     keys = jax.random.split(jax.random.key(seed), lead[0] * lead[1]).reshape(lead)
     split = jax.vmap(jax.vmap(lambda k: tuple(jax.random.split(k))))
     metrics, done = [], 0
@@ -209,7 +224,9 @@ def train_occupants(
     curves = jax.tree.map(
         lambda *parts: jnp.concatenate(parts, axis=-1)[..., : training.episodes], *metrics
     )
-    return TrainedOccupants(config=config, seed=seed, tables=tables, training_metrics=curves)
+    return TrainedOccupants(
+        config=config, seed=seed, tables=occupant_tables(tables), training_metrics=curves
+    )
 
 
 def make_rollout(home: HomeConfig, training: TrainingConfig | None = None) -> Callable:

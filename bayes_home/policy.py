@@ -202,8 +202,16 @@ def epsilon_greedy(key, q, epsilon, allowed=None):
 
 
 def _q_update(table, index, target, alpha):
-    """Tabular Q-learning update of one entry: Q ← Q + α (target − Q)."""
-    return table.at[index].add(alpha * (target - table[index]))
+    """Tabular Q-learning update of one entry: Q ← Q + α (target − Q).
+
+    Written as one expression set into the table, not a scatter-add of α (target − Q): XLA then
+    evaluates it the same way (one fused multiply-add where the CPU has one) for a learner alone
+    and for vmapped learners; the scatter-add rounded the product first when vmapped, which
+    changed the last bits of 0.3 % of the trained activity and root entries (8 % of the TH
+    option's) after 350 episodes.
+    """
+    q = table[index]
+    return table.at[index].set(q + alpha * (target - q))
 
 
 def learn(training: TrainingConfig, tables: OccupantTables, e: Experience, pmv, alpha):
@@ -212,10 +220,17 @@ def learn(training: TrainingConfig, tables: OccupantTables, e: Experience, pmv, 
     i, k, t = (e.occupant, e.clothing), e.activity, e.progress
     here = (*i, k, t, e.temperature_index, e.humidity_index)
     setting = e.choice == SET_TH
-    # Activity level: continue bootstraps from t + 1, setTH from the same t at the new TH.
-    next_value = tables.activity[
-        *i, k, e.next_progress, e.next_temperature_index, e.next_humidity_index
-    ].max()
+    # Activity level: continue bootstraps from t + 1, setTH from the same t at the new TH. The
+    # rows here and there are read by one gather that the update depends on, so that XLA
+    # updates the table in place (a second, independent read made it copy the table).
+    rows = tables.activity[
+        *i,
+        k,
+        jnp.stack([t, e.next_progress]),
+        jnp.stack([e.temperature_index, e.next_temperature_index]),
+        jnp.stack([e.humidity_index, e.next_humidity_index]),
+    ]
+    current_value, next_value = rows.max(-1)
     discount = jnp.where(setting, training.discount_activity_setting, training.discount_activity)
     activity_target = e.reward + discount * jnp.where(e.activity_over, 0.0, next_value)
     activity_table = _q_update(tables.activity, (*here, e.choice), activity_target, alpha)
@@ -224,7 +239,6 @@ def learn(training: TrainingConfig, tables: OccupantTables, e: Experience, pmv, 
     pmv_gain = jnp.abs(pmv[*i, k, e.temperature_index, e.humidity_index]) - jnp.abs(
         pmv[*i, k, e.next_temperature_index, e.next_humidity_index]
     )
-    current_value = tables.activity[here].max()
     setting_target = (
         -training.setting_effort
         + training.setting_shaping * pmv_gain

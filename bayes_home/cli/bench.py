@@ -15,6 +15,8 @@ DESCRIPTION = """\
 Print throughput figures measured on this machine:
   - occupant training episodes per second (independent learners, vmapped), for 1, 64, 1024 homes;
   - frozen-occupant episodes per second (no SHS, vmapped homes), for 1, 64, 1024 homes;
+  - for both, nanoseconds per live home-step, beside a plain NumPy loop of the same step on one
+    home (the reference for what one core does);
   - belief-filter updates per second, vmapped over 10,000 homes;
   - the frozen run of the largest --homes sharded over 1 and over 2 forced host devices (a fresh
     process each) and the speed-up (bayes_home.devices.device_speedup);
@@ -110,10 +112,11 @@ def _one_outfit_learners(homes: int):
 def _training(homes: int, repeats: int) -> dict:
     import jax
 
-    from bayes_home.occupants import make_train_chunk
+    from bayes_home.occupants import learner_tables, make_train_chunk
 
     config, params, tables = _one_outfit_learners(homes)
     chunk = make_train_chunk(config)
+    tables = learner_tables(tables)
     keys = jax.random.split(jax.random.key(0), homes).reshape(homes, 1)
     episodes = config.training.chunk_episodes
     state = {"tables": tables}
@@ -147,18 +150,21 @@ def _numpy_reference(repeats: int, episodes: int = 20) -> dict:
     schedules = np.asarray(params.activity_reward), np.asarray(params.leave_cost)
     home, training = config.home, config.training
 
+    rates = [tuple(float(v) for v in schedule(training, episode)) for episode in range(episodes)]
+    n_t, n_h = home.grid.n_temperatures, home.grid.n_humidities
+
     def run(learning: bool) -> float:
         rng = np.random.default_rng(0)
         learner = type(tables)(*(np.array(table[0, 0]) for table in tables))
         start, steps = time.perf_counter(), 0
-        for episode in range(episodes):
-            alpha, epsilon = (float(v) for v in schedule(training, episode))
-            steps += len(
-                numpy_episode(
-                    rng, home, training, learner, *schedules, one["penalty"], one["pmv"],
-                    epsilon if learning else 0.0, alpha if learning else None,
-                )  # fmt: skip
-            )
+        for alpha, epsilon in rates:
+            th = (int(rng.integers(n_t)), int(rng.integers(n_h)))
+            episode = numpy_episode(
+                rng, home, training, learner, *schedules, one["penalty"], one["pmv"],
+                epsilon if learning else 0.0, alpha if learning else None,
+                th if learning and training.random_start else None,
+            )  # fmt: skip
+            steps += len(episode)
         return (time.perf_counter() - start) * 1e9 / steps
 
     return {
@@ -204,60 +210,52 @@ def _belief_filter(homes: int, repeats: int) -> dict:
     return {"homes": homes, "compile_s": compile_s, "updates_per_s": homes * steps / run_s}
 
 
+def _print_rows(title: str, rows: list[dict], first_homes: int) -> None:
+    print(title)
+    for row in rows:
+        ratio = (
+            f" (×{row['ratio_to_first']:.1f} vs {first_homes} home)"
+            if "ratio_to_first" in row
+            else ""
+        )
+        print(
+            f"  {row['homes']:>6} homes: {row['episodes_per_s']:>12,.0f} episodes/s{ratio}, "
+            f"{row['ns_per_home_step']:,.0f} ns per home-step, compile {row['compile_s']:.1f} s"
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     if args.repeats < 1 or min(args.homes) < 1 or args.filter_homes < 1:
         raise ValueError("--repeats, --homes and --filter-homes must be whole numbers ≥ 1")
-    results = {"frozen": [], "training": [], "belief_filter": None}
+    results = {"frozen": [], "training": [], "belief_filter": None, "numpy_one_home": None}
     for homes in args.homes:
         results["frozen"].append(_frozen(homes, args.repeats))
         if not args.skip_training:
-            results["training"].append(_training(homes, max(1, args.repeats // 2)))
+            results["training"].append(_training(homes, args.repeats))
     results["belief_filter"] = _belief_filter(args.filter_homes, args.repeats)
-    if not args.skip_devices:
-        from bayes_home.devices import device_speedup
-
-        results["devices"] = device_speedup(max(args.homes), args.repeats)
-    if not args.skip_envs:
-        from bayes_home.envs.throughput import environment_throughput
-
-        results["environments"] = environment_throughput(args.homes, repeats=args.repeats)
+    results["numpy_one_home"] = _numpy_reference(args.repeats)
     base = results["frozen"][0]["episodes_per_s"]
     for row in results["frozen"]:
         row["ratio_to_first"] = row["episodes_per_s"] / base
     if args.json:
         print(json.dumps(results, indent=2))
         return 0
-    print("frozen occupants, no SHS (episodes of up to 140 steps)")
-    for row in results["frozen"]:
-        print(
-            f"  {row['homes']:>6} homes: {row['episodes_per_s']:>12,.0f} episodes/s "
-            f"(×{row['ratio_to_first']:.1f} vs {args.homes[0]} home), "
-            f"compile {row['compile_s']:.1f} s"
-        )
+    _print_rows("frozen occupants, no SHS (episodes of up to 140 steps)", results["frozen"],
+                args.homes[0])  # fmt: skip
     if results["training"]:
-        print("occupant training (independent learners)")
-        for row in results["training"]:
-            print(
-                f"  {row['homes']:>6} homes: {row['episodes_per_s']:>12,.0f} episodes/s, "
-                f"compile {row['compile_s']:.1f} s"
-            )
+        _print_rows(
+            "occupant training (independent learners, vmapped; steps include the backward replay)",
+            results["training"],
+            args.homes[0],
+        )
+    row = results["numpy_one_home"]
+    print(
+        f"plain NumPy loop, one home: frozen {row['frozen_ns_per_home_step']:,.0f} ns, "
+        f"training {row['training_ns_per_home_step']:,.0f} ns per home-step"
+    )
     row = results["belief_filter"]
     print(
         f"belief filter: {row['updates_per_s']:,.0f} updates/s over {row['homes']:,} homes, "
         f"compile {row['compile_s']:.1f} s"
     )
-    if "devices" in results:
-        row = results["devices"]
-        print(
-            f"sharded frozen run of {row['homes']:,} homes: "
-            + ", ".join(f"{n} host device(s) {s:.3f} s" for n, s in row["seconds"].items())
-            + f"; speed-up ×{row['speedup'][2]:.2f} with 2"
-        )
-    for kind, rows in results.get("environments", {}).items():
-        print(f"RL environment, {kind} (bayes_home.envs): steps/s over all homes")
-        for row in rows:
-            print(
-                f"  {row['homes']:>6} homes: {row['steps_per_s']:>12,.0f} steps/s, "
-                f"compile {row['compile_s']:.1f} s"
-            )
     return 0

@@ -10,12 +10,14 @@ import jax
 import numpy as np
 import pytest
 
-from bayes_home.config import N_ACTIVITIES, SimulationConfig, TrainingConfig
-from bayes_home.home import SHS_NONE, StepRecord
+from bayes_home.config import N_ACTIVITIES, OccupantSpec, SimulationConfig, TrainingConfig
+from bayes_home.home import SHS_NONE, StepRecord, home_params
 from bayes_home.occupants import (
     _disturbance,
     episode_metrics,
+    learner_tables,
     load_occupants,
+    make_train_chunk,
     save_occupants,
     schedule,
     train_occupants,
@@ -124,6 +126,33 @@ def test_disturbance_pushes_at_its_rate():
 
 def same_tables(one, other) -> bool:
     return all(np.array_equal(a, b) for a, b in zip(one.tables, other.tables, strict=True))
+
+
+def test_learners_trained_together_equal_each_trained_alone():
+    # The chunk vmaps every (occupant, clothing level) learner: that is safe only if a learner's
+    # tables and curves are bit for bit those of training it alone (its own keys and tables).
+    config = SimulationConfig(
+        occupants=(OccupantSpec.paper("a"), OccupantSpec.paper("e", band=0.5)),
+        training=TrainingConfig(episodes=6, chunk_episodes=3),
+    )
+    params = home_params(config.occupants, config.home, training=config.training)
+    lead = params.pmv.shape[:2]
+    assert lead == (2, 3)  # two occupants, three outfits each: six learners
+    keys = jax.random.split(jax.random.key(4), 6).reshape(lead)
+    chunk = make_train_chunk(config)
+
+    def learners(index):
+        return jax.tree.map(lambda a: a[index], (keys, params.tables, params.pmv, params.penalty))
+
+    together = chunk(keys, learner_tables(params.tables), params, 3)
+    cut = (slice(0, 1), slice(2, 3)), (slice(1, 2), slice(0, 1)), (slice(1, 2), slice(1, 2))
+    for index in cut:
+        one_keys, tables, pmv, penalty = learners(index)
+        alone = chunk(
+            one_keys, learner_tables(tables), params._replace(pmv=pmv, penalty=penalty), 3
+        )
+        for part, other in zip(jax.tree.leaves(alone), jax.tree.leaves(together), strict=True):
+            np.testing.assert_array_equal(part, other[index], err_msg=str(index))
 
 
 def test_same_seed_same_occupants_and_log(small_config, small_trained):
