@@ -103,8 +103,7 @@ def accuracy_per_occupant(true, predicted, n_occupants: int) -> np.ndarray:
     true, predicted = _check_pair(true, predicted, n_occupants)
     episodes = np.bincount(true, minlength=n_occupants)
     correct = np.bincount(true[true == predicted], minlength=n_occupants)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(episodes > 0, correct / np.maximum(episodes, 1), np.nan)
+    return np.where(episodes > 0, correct / np.maximum(episodes, 1), np.nan)
 
 
 def f1_per_occupant(true, predicted, n_occupants: int) -> np.ndarray:

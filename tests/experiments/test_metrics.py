@@ -38,6 +38,14 @@ def test_accuracy_and_f1_on_a_hand_made_confusion():
     np.testing.assert_allclose(f1_per_occupant(true, predicted, 2), [0.5, 0.8])
 
 
+def test_the_last_occupant_never_identified_scores_zero():
+    """Occupant 1 has an episode but is never predicted: its rows of the counts are empty, and
+    they must still be counted as zeros, not stretched from occupant 0's."""
+    true, predicted = np.array([0, 1]), np.array([0, 0])
+    np.testing.assert_array_equal(accuracy_per_occupant(true, predicted, 2), [1.0, 0.0])
+    np.testing.assert_allclose(f1_per_occupant(true, predicted, 2), [2 / 3, 0.0], rtol=1e-15)
+
+
 def test_an_occupant_without_episodes_has_nan_accuracy_and_zero_f1():
     true, predicted = np.array([0, 0]), np.array([0, 0])
     assert np.isnan(accuracy_per_occupant(true, predicted, 2)[1])
