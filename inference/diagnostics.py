@@ -15,8 +15,9 @@ occupants' activity-0 temperature means. From the draws:
 Readings on a grid (``models.ReadingGrid``: the home's, or found in a log by
 ``inference.readings.reading_grid``) are fitted with the discretised likelihood and no sd floor;
 the continuous Gaussian model (with its floor) is then fitted too and joins the LOO comparison
-as "12d continuous". Its per-episode densities are turned into probabilities of the readings'
-cells (times the cell area, step_T x step_H, per valid reading), so both score the same events.
+as "12d continuous". For LOO its posterior draws score the readings' grid cells (its Gaussian
+integrated over each cell), so both models are judged on the same events; a density is not a
+probability (a Gaussian of sd 1 %RH has density 0.4 per %RH at its mean, "2.0" per 5 %RH cell).
 
 Chains start from a data-driven point (episodes split into quantile groups of their mean
 temperature, jittered per chain): started from the prior, a two-occupant chain can settle in a
@@ -314,7 +315,7 @@ def to_datatree(
     episode_ids,
     n_activities: int = N_ACTIVITIES,
     grid: ReadingGrid | None = None,
-    log_cell_area: float = 0.0,
+    scoring_grid: ReadingGrid | None = None,
 ) -> xr.DataTree:
     """ArviZ DataTree of a fitted ``fit_nuts``: posterior (the four preference variables over
     (occupant, activity), the sampler's own sites, and ``identity_probability`` over
@@ -322,8 +323,8 @@ def to_datatree(
     (``observed_data``: temperature, humidity NaN where not valid; activity).
 
     ``grid`` is the one the model was fitted on (recorded in the posterior's attributes);
-    ``log_cell_area`` is added per valid reading to the stored log-likelihood (a continuous
-    model's densities as cell probabilities, for LOO against a grid model)."""
+    ``scoring_grid``, if given, is the grid whose cells the stored per-episode log-likelihood
+    scores instead (a continuous model judged on grid readings, for LOO beside a grid model)."""
     n_occupants = int(mcmc.get_samples()["temperature_std"].shape[-2])
     activity_coords = list(range(n_activities)) if n_activities > 1 else ["all"]
     coords = {
@@ -348,13 +349,13 @@ def to_datatree(
     if grid is not None:
         posterior.attrs["reading_grid"] = [*grid.low, *grid.high, *grid.step]
     tree["posterior"] = xr.DataTree(posterior)
-    readings = np.asarray(episodes.mask).sum(1)
+    if scoring_grid is not None:
+        per_occupant = occupant_log_likelihoods(posterior_preferences(tree), episodes, scoring_grid)
     log_likelihood = xr.Dataset(
         {
             "episode_log_likelihood": (
                 ("chain", "draw", "episode"),
-                np.asarray(marginal_episode_log_likelihood(per_occupant))
-                + log_cell_area * readings,
+                np.asarray(marginal_episode_log_likelihood(per_occupant)),
             )
         },
         coords={
@@ -421,9 +422,8 @@ def run_diagnostics(
     if grid is not None:
         mcmc = fit_nuts(jax.random.fold_in(key, len(REPRESENTATIONS)), episodes, n_occupants,
                         N_ACTIVITIES, config)  # fmt: skip
-        log_cell_area = float(np.log(grid.step[0]) + np.log(grid.step[1]))
         trees[CONTINUOUS] = to_datatree(
-            mcmc, episodes, episode_ids, N_ACTIVITIES, log_cell_area=log_cell_area
+            mcmc, episodes, episode_ids, N_ACTIVITIES, scoring_grid=grid
         )
     return DiagnosticsResult(
         posterior=trees["12d"],
