@@ -101,11 +101,15 @@ def _placed(leaf, sharding: NamedSharding) -> jax.Array:
     return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
 
 
-def _gathered(leaf: jax.Array, size: int) -> jax.Array:
-    """The first ``size`` elements of a sharded result as one array on the default device (from
-    every host: ``process_allgather`` when some shards live on other processes)."""
+def _on_default_device(leaf, size: int | None = None):
+    """An array leaf (its first ``size`` elements) as one uncommitted array on the default
+    device, free to join any computation, gathered from every host (``process_allgather``) when
+    some shards live on other processes; other leaves as they are."""
+    if not isinstance(leaf, jax.Array):
+        return leaf
     if jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.prng_key):
-        return jax.random.wrap_key_data(_gathered(jax.random.key_data(leaf), size))
+        data = _on_default_device(jax.random.key_data(leaf), size)
+        return jax.random.wrap_key_data(data, impl=jax.random.key_impl(leaf))
     if leaf.is_fully_addressable:
         values = np.asarray(leaf)
     else:
@@ -147,19 +151,9 @@ def shard_batch(function: Callable, in_axes: Sequence[int | None]) -> Callable:
             else jax.tree.map(lambda leaf: _placed(leaf, whole), arg)
             for arg, axis in zip(args, in_axes, strict=True)
         ]
-        return jax.tree.map(lambda leaf: _gathered(leaf, size), mapped(*placed))
+        return jax.tree.map(lambda leaf: _on_default_device(leaf, size), mapped(*placed))
 
     return run
-
-
-def _uncommitted(leaf):
-    """An array leaf copied to the default device, uncommitted (free to join any computation);
-    other leaves as they are."""
-    if not isinstance(leaf, jax.Array):
-        return leaf
-    if jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.prng_key):
-        return jax.random.wrap_key_data(_uncommitted(jax.random.key_data(leaf)))
-    return jnp.asarray(np.asarray(leaf))
 
 
 def map_over_devices(function: Callable, items: Iterable) -> list:
@@ -175,7 +169,7 @@ def map_over_devices(function: Callable, items: Iterable) -> list:
     def run(index: int):
         with jax.default_device(devices[index % len(devices)]):
             result = function(items[index])
-        return jax.tree.map(_uncommitted, result)
+        return jax.tree.map(_on_default_device, result)
 
     with ThreadPoolExecutor(max_workers=len(devices)) as pool:
         return list(pool.map(run, range(len(items))))

@@ -93,7 +93,7 @@ def test_two_host_devices_give_the_results_of_one(small_trained, tmp_path):
         env=_subprocess_environment(XLA_FLAGS=flags.strip()),
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=900,  # a cold compile on a loaded 2-core machine took over 300 s
     )
     assert done.returncode == 0, done.stderr[-3000:]
     with np.load(output) as data:
