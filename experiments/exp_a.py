@@ -22,7 +22,7 @@ from typing import Any, NamedTuple
 from bayes_home.config import HomeConfig, TrainingConfig, config_from_table, reject
 from bayes_home.poshs import PoshsConfig, parameter_count
 from experiments import exp_a_outputs
-from experiments.intervals import INTERVAL_TEXT, curve_summary
+from experiments.intervals import INTERVAL_TEXT, curve_summary, interval_summary
 from experiments.paper import PAPER_PARAMETERS, table1_cells
 from experiments.poshs_cell import PoshsUnitResult, poshs_unit
 from experiments.runner import Experiment, Unit, run_experiment
@@ -31,7 +31,7 @@ from experiments.settings import (
     check_experiment,
     check_occupant_counts,
     check_threshold,
-    experiment_poshs_config,
+    exp_a_poshs_config,
     occupant_model_summary,
     read_experiment_toml,
     restricted_counts,
@@ -103,7 +103,7 @@ class ExpAConfig:
     occupant_model: str = "default"  # or "paper" (experiments.settings)
     clothing_spread: float | None = None  # clo; None = the occupant model's own
     # tau/representation set per cell; the humidity sd floor is half a grid step (exp_a.toml)
-    poshs: PoshsConfig = field(default_factory=experiment_poshs_config)
+    poshs: PoshsConfig = field(default_factory=exp_a_poshs_config)
     variants: tuple[Variant, ...] = (
         Variant("poshs", 0.25, "12d", (2, 3, 4, 5)),
         Variant("poshs_d050", 0.50, "12d", (2,)),
@@ -248,6 +248,10 @@ def exp_a_summary(config: ExpAConfig, results: Mapping[str, PoshsUnitResult]) ->
                     "auc_pooled": exp_a_outputs.roc(chosen.values(), rule).auc,
                     "auc_per_unit": {
                         name: exp_a_outputs.roc([result], rule).auc
+                        for name, result in chosen.items()
+                    },
+                    "auc_per_seed": {
+                        name: interval_summary(exp_a_outputs.seed_aucs(result, rule))
                         for name, result in chosen.items()
                     },
                 }

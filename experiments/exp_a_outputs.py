@@ -19,7 +19,7 @@ from models import REPRESENTATIONS
 if TYPE_CHECKING:
     from experiments.exp_a import Cell, ExpAConfig
 
-__all__ = ["format_table", "roc", "roc_cells", "table_rows", "write_figures"]
+__all__ = ["format_table", "roc", "roc_cells", "seed_aucs", "table_rows", "write_figures"]
 
 
 def roc_cells(config: ExpAConfig, results: Mapping[str, Any]) -> list[Cell]:
@@ -34,6 +34,12 @@ def roc(results: Iterable[PoshsUnitResult], rule: str) -> RocCurve:
     negative = np.concatenate([getattr(r, f"{rule}_known").ravel() for r in results])
     positive = np.concatenate([getattr(r, f"{rule}_new").ravel() for r in results])
     return roc_curve(negative, positive)
+
+
+def seed_aucs(result: PoshsUnitResult, rule: str) -> np.ndarray:
+    """The ROC area of ``rule`` on each seed of one unit alone, (seeds,)."""
+    known, new = getattr(result, f"{rule}_known"), getattr(result, f"{rule}_new")
+    return np.array([roc_curve(k, n).auc for k, n in zip(known, new, strict=True)])
 
 
 def _paper_cell(config: ExpAConfig, cell: Cell) -> tuple[float, float] | None:

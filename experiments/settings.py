@@ -42,7 +42,10 @@ __all__ = [
     "check_occupant_model",
     "check_seeds",
     "check_threshold",
-    "experiment_poshs_config",
+    "EXP_A_CAPACITY",
+    "TABLE2_STD_FLOOR",
+    "exp_a_poshs_config",
+    "table2_poshs_config",
     "occupant_clothing_spread",
     "occupant_model_record",
     "occupant_model_summary",
@@ -57,9 +60,22 @@ OCCUPANT_MODELS = ("default", "paper")
 _OCCUPANT_KEYS = ("occupant_model", "clothing_spread")  # the top-level keys every config shares
 
 
-def experiment_poshs_config() -> PoshsConfig:
-    """The POSHS of every experiment: the library defaults (readings on the home's grid)."""
-    return PoshsConfig()
+# [choice] Experiment A's pool slots: one entry per occupant and outfit on the grid (15 at N = 5);
+# measured in configs/exp_a.toml.
+EXP_A_CAPACITY = 16
+# [choice] (°C, %RH) the floor of Table 2's continuous readings: half the 5 %RH step for humidity.
+TABLE2_STD_FLOOR = (0.5, 2.5)
+
+
+def exp_a_poshs_config() -> PoshsConfig:
+    """Experiment A's POSHS: readings on the home's grid, no floor, ``EXP_A_CAPACITY`` slots."""
+    return PoshsConfig(capacity=EXP_A_CAPACITY)
+
+
+def table2_poshs_config() -> PoshsConfig:
+    """The POSHS column of Experiments B and C (Table 2): continuous readings with the floor
+    the published tables were made with (configs/exp_b.toml)."""
+    return PoshsConfig(readings="continuous", filter=FilterConfig(std_floor=TABLE2_STD_FLOOR))
 
 
 def poshs_config_from_table(table: dict[str, Any]) -> PoshsConfig:

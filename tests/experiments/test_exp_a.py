@@ -143,7 +143,7 @@ def test_the_summary_has_the_documented_shape(tiny_run):
     assert summary["parameters"]["poshs_5_occupants"] == 10_125
     roc = summary["roc_new_occupant"]
     assert roc["units"] == ["poshs_n2"]
-    assert set(roc["jsd"]) == set(roc["bayes"]) == {"auc_pooled", "auc_per_unit"}
+    assert set(roc["jsd"]) == set(roc["bayes"]) == {"auc_pooled", "auc_per_unit", "auc_per_seed"}
 
 
 def test_identification_is_above_chance(tiny_run):
@@ -268,6 +268,12 @@ def test_the_roc_areas_are_the_pairwise_comparison_of_the_unit_scores(tiny_run):
         expected = hand_auc(unit[f"{rule}_known"].ravel(), unit[f"{rule}_new"].ravel())
         assert roc[rule]["auc_pooled"] == pytest.approx(expected, rel=SAME_SUM)
         assert roc[rule]["auc_per_unit"]["poshs_n2"] == pytest.approx(expected, rel=SAME_SUM)
+        per_seed = [
+            hand_auc(known, new)
+            for known, new in zip(unit[f"{rule}_known"], unit[f"{rule}_new"], strict=True)
+        ]
+        seeds = roc[rule]["auc_per_seed"]["poshs_n2"]
+        assert seeds["mean"] == pytest.approx(np.mean(per_seed), rel=SAME_SUM)
 
 
 def test_the_new_occupant_scores_leave_out_the_true_occupants_entries(tiny_run):
