@@ -304,7 +304,8 @@ def _check_out(out: Path, folders: tuple[str, ...], report: bool = False) -> Non
 
 def _start_distributed(args: argparse.Namespace) -> None:
     """JAX's distributed runtime from --coordinator, --process-count, --process-id or their
-    environment variables (nothing on one host); before any JAX computation."""
+    environment variables (nothing on one host). Call it before importing the experiments:
+    importing some of them makes JAX arrays, which starts JAX on this host alone."""
     from bayes_home.devices import initialize_distributed
 
     initialize_distributed(args.coordinator, args.process_count, args.process_id)
@@ -324,9 +325,9 @@ def _run(runner, config, args: argparse.Namespace) -> int:
 
 def run_exp_a_command(args: argparse.Namespace) -> int:
     """Resolve the configuration from the TOML file and the options, then run Experiment A."""
+    _start_distributed(args)  # before the imports: some make JAX arrays
     from experiments.exp_a import DEFAULT_CONFIG, load_exp_a_config, run_exp_a
 
-    _start_distributed(args)
     _check_out(args.out, ("exp_a",))
     config = load_exp_a_config(getattr(args, "config", None) or DEFAULT_CONFIG)
     config = config.restrict(occupant_counts=args.occupant_counts, seeds=args.seeds)
@@ -336,6 +337,7 @@ def run_exp_a_command(args: argparse.Namespace) -> int:
 
 def run_neural_command(args: argparse.Namespace) -> int:
     """Resolve the configuration, then run Experiment B (LSTM) or C (Transformer)."""
+    _start_distributed(args)
     from experiments.exp_bc import (
         FOLDERS,
         default_config,
@@ -343,7 +345,6 @@ def run_neural_command(args: argparse.Namespace) -> int:
         run_neural_experiment,
     )
 
-    _start_distributed(args)
     _check_out(args.out, (FOLDERS[args.network],))
     config_path = getattr(args, "config", None)
     if config_path is None:
@@ -362,10 +363,10 @@ def run_neural_command(args: argparse.Namespace) -> int:
 
 def run_variability_command(args: argparse.Namespace) -> int:
     """Resolve Experiment A's configuration and the levels, then run the variability sweep."""
+    _start_distributed(args)
     from experiments.exp_a import DEFAULT_CONFIG, load_exp_a_config
     from experiments.variability import DEFAULT_LEVELS, FOLDER, VariabilityConfig, run_variability
 
-    _start_distributed(args)
     _check_out(args.out, (FOLDER,))
     experiment = _overrides(args, load_exp_a_config(args.config or DEFAULT_CONFIG))
     config = VariabilityConfig(experiment, args.levels or DEFAULT_LEVELS)
