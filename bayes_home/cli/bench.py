@@ -17,7 +17,7 @@ Print throughput figures measured on this machine:
   - frozen-occupant episodes per second (no SHS, vmapped homes), for 1, 64, 1024 homes;
   - for both, nanoseconds per live home-step, beside a plain NumPy loop of the same step on one
     home (the reference for what one core does);
-  - belief-filter updates per second, vmapped over 10,000 homes;
+  - belief-filter updates per second, vmapped over 10,000 homes, continuous and grid readings;
   - the frozen run of the largest --homes sharded over 1 and over 2 forced host devices (a fresh
     process each) and the speed-up (bayes_home.devices.device_speedup);
   - the home as an RL environment, steps per second: the Gymnasium environment (one home), the
@@ -174,10 +174,13 @@ def _numpy_reference(repeats: int, episodes: int = 20) -> dict:
     }
 
 
-def _belief_filter(homes: int, repeats: int) -> dict:
+def _belief_filter(homes: int, repeats: int, grid: bool = False) -> dict:
+    """Plug-in filter updates per second; ``grid``: readings on the home's grid (the POSHS's
+    default, a table lookup per reading) instead of continuous ones (Gaussian densities)."""
     import jax
     import jax.numpy as jnp
 
+    from bayes_home.config import GridConfig
     from inference.filter import FilterConfig, filter_params, init_belief, update_belief
     from models.preferences import Preferences
 
@@ -190,11 +193,13 @@ def _belief_filter(homes: int, repeats: int) -> dict:
         ],
         axis=-1,
     )
-    params = filter_params(Preferences(mean=mean, std=jnp.ones_like(mean)))
-    config = FilterConfig()
+    config = FilterConfig(grid=GridConfig().reading_grid() if grid else None)
+    params = filter_params(Preferences(mean=mean, std=jnp.ones_like(mean)), config)
     activity = jax.random.randint(key_obs, (steps, homes), 0, 3)
     temperature = 22.0 + jax.random.normal(key_obs, (steps, homes))
     humidity = 50.0 + jax.random.normal(jax.random.fold_in(key_obs, 1), (steps, homes))
+    if grid:  # readings as the home makes them: grid points
+        temperature, humidity = jnp.round(temperature), 5.0 * jnp.round(humidity / 5.0)
     valid = jnp.ones((steps, homes), bool)
     update = jax.vmap(lambda s, a, t, h, v: update_belief(s, params, a, t, h, v, config))
     states = jax.vmap(lambda _: init_belief(n_occupants))(jnp.arange(homes))
@@ -233,7 +238,16 @@ def run(args: argparse.Namespace) -> int:
         if not args.skip_training:
             results["training"].append(_training(homes, args.repeats))
     results["belief_filter"] = _belief_filter(args.filter_homes, args.repeats)
+    results["belief_filter_grid"] = _belief_filter(args.filter_homes, args.repeats, grid=True)
     results["numpy_one_home"] = _numpy_reference(args.repeats)
+    if not args.skip_devices:
+        from bayes_home.devices import device_speedup
+
+        results["devices"] = device_speedup(max(args.homes), args.repeats)
+    if not args.skip_envs:
+        from bayes_home.envs.throughput import environment_throughput
+
+        results["environments"] = environment_throughput(args.homes, repeats=args.repeats)
     base = results["frozen"][0]["episodes_per_s"]
     for row in results["frozen"]:
         row["ratio_to_first"] = row["episodes_per_s"] / base
@@ -253,9 +267,24 @@ def run(args: argparse.Namespace) -> int:
         f"plain NumPy loop, one home: frozen {row['frozen_ns_per_home_step']:,.0f} ns, "
         f"training {row['training_ns_per_home_step']:,.0f} ns per home-step"
     )
-    row = results["belief_filter"]
-    print(
-        f"belief filter: {row['updates_per_s']:,.0f} updates/s over {row['homes']:,} homes, "
-        f"compile {row['compile_s']:.1f} s"
-    )
+    for name, readings in (("belief_filter", "continuous"), ("belief_filter_grid", "grid")):
+        row = results[name]
+        print(
+            f"belief filter, {readings} readings: {row['updates_per_s']:,.0f} updates/s over "
+            f"{row['homes']:,} homes, compile {row['compile_s']:.1f} s"
+        )
+    if "devices" in results:
+        row = results["devices"]
+        print(
+            f"sharded frozen run of {row['homes']:,} homes: "
+            + ", ".join(f"{n} host device(s) {s:.3f} s" for n, s in row["seconds"].items())
+            + f"; speed-up ×{row['speedup'][2]:.2f} with 2"
+        )
+    for kind, rows in results.get("environments", {}).items():
+        print(f"RL environment, {kind} (bayes_home.envs): steps/s over all homes")
+        for row in rows:
+            print(
+                f"  {row['homes']:>6} homes: {row['steps_per_s']:>12,.0f} steps/s, "
+                f"compile {row['compile_s']:.1f} s"
+            )
     return 0

@@ -27,6 +27,8 @@ def test_json_reports_throughput_for_each_size(capsys):
                 "--repeats",
                 "1",
                 "--skip-training",
+                "--skip-devices",
+                "--skip-envs",
                 "--json",
             ]
         )
@@ -38,6 +40,9 @@ def test_json_reports_throughput_for_each_size(capsys):
     assert figures["frozen"][0]["ratio_to_first"] == 1.0
     assert figures["training"] == []
     assert figures["belief_filter"]["homes"] == 8 and figures["belief_filter"]["updates_per_s"] > 0
+    grid = figures["belief_filter_grid"]
+    assert grid["homes"] == 8 and grid["updates_per_s"] > 0
+    assert "devices" not in figures and "environments" not in figures
 
 
 @pytest.mark.parametrize("argv", [["--repeats", "0"], ["--homes", "0"], ["--filter-homes", "0"]])
