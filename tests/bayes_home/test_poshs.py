@@ -280,7 +280,7 @@ def test_first_episode_into_an_empty_pool_is_new(solo):
 
 
 @pytest.mark.parametrize("weight", [CONFIG.moving_average, 0.2])  # 0.2: weights not swapped
-def test_known_occupant_updates_its_entry_by_moving_average(shadow_episode, params, solo, weight):
+def test_known_occupant_updates_its_entry_by_moving_average(params, solo, weight):
     _, _, (counts, episode_mean, episode_std) = solo
     observed = counts > 0
     stored_mean = np.where(observed[:, None], episode_mean + [0.05, 0.2], [26.0, 45.0])
@@ -289,10 +289,11 @@ def test_known_occupant_updates_its_entry_by_moving_average(shadow_episode, para
     mean = np.stack([stored_mean, far_mean, far_mean])
     std = np.stack([stored_std, far_std, far_std])
     pool = _pool(mean, std, [True, True, False], [4, 2, 0])
-    if weight != CONFIG.moving_average:
-        config = dataclasses.replace(CONFIG, moving_average=weight)
-        shadow_episode = shadow_episode_of(config)
-    updated, log = _run_shadow(shadow_episode, params, pool)
+    # The blend's arithmetic does not depend on how readings are scored; continuous readings keep
+    # the small shift above close (on the grid, 0.05 °C across a cell boundary moves a reading's
+    # whole distribution, and the JSD rule would call the episode new).
+    config = dataclasses.replace(CONFIG, readings="continuous", moving_average=weight)
+    updated, log = _run_shadow(shadow_episode_of(config), params, pool)
     assert log.jsd_score < CONFIG.tau  # precondition: the stored entry is close enough
     assert not log.declared_new and log.updated_entry == 0 and log.identified == 0
     m = weight
