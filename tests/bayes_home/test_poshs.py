@@ -55,7 +55,11 @@ def _grid_indices(temperature, humidity):
     return t_index.astype(int), h_index.astype(int)
 
 
-def _episode_moments(log):
+# The std floor the POSHS applies to an episode's sd: none, as it reads the home's grid.
+GRID_FLOOR = CONFIG.for_home(HOME).filter.floor
+
+
+def _episode_moments(log, floor=GRID_FLOOR):
     """Per-activity (count, mean, floored population sd) of the log's valid readings, numpy."""
     valid, activity = np.asarray(log.valid), np.asarray(log.activity)
     readings = np.stack([np.asarray(log.temperature), np.asarray(log.humidity)], -1)
@@ -66,7 +70,7 @@ def _episode_moments(log):
         chosen = readings[valid & (activity == k)].astype(np.float64)
         counts[k] = len(chosen)
         if counts[k]:
-            mean[k], std[k] = chosen.mean(0), np.maximum(chosen.std(0), STD_FLOOR)
+            mean[k], std[k] = chosen.mean(0), np.maximum(chosen.std(0), floor)
     return counts, mean, std
 
 
@@ -281,7 +285,9 @@ def test_first_episode_into_an_empty_pool_is_new(solo):
 
 @pytest.mark.parametrize("weight", [CONFIG.moving_average, 0.2])  # 0.2: weights not swapped
 def test_known_occupant_updates_its_entry_by_moving_average(params, solo, weight):
-    _, _, (counts, episode_mean, episode_std) = solo
+    _, log_solo, _ = solo
+    # continuous readings below: the episode's sd is floored at the continuous floor
+    counts, episode_mean, episode_std = _episode_moments(log_solo, STD_FLOOR)
     observed = counts > 0
     stored_mean = np.where(observed[:, None], episode_mean + [0.05, 0.2], [26.0, 45.0])
     stored_std = np.where(observed[:, None], episode_std * 1.1, [1.5, 3.0])
