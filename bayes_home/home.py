@@ -78,10 +78,10 @@ OCCUPANT_ACTIONS = ("continue", "leave", "incT", "decT", "incH", "decH")
 # SHS actions (SPEC §4); the first four change TH like the occupant's, "none" leaves it.
 SHS_ACTIONS = ("incT", "decT", "incH", "decH", "none")
 SHS_NONE = 4
-_TEMPERATURE_MOVE = jnp.array(
-    [1, -1, 0, 0, 0], dtype=jnp.int32
-)  # per TH action code, in grid steps
-_HUMIDITY_MOVE = jnp.array([0, 0, 1, -1, 0], dtype=jnp.int32)
+# Per TH action code, in grid steps. NumPy at import: creating a JAX array here would start JAX's
+# backend, after which its distributed runtime (reproduce --coordinator) can no longer start.
+_TEMPERATURE_MOVE = np.array([1, -1, 0, 0, 0], dtype=np.int32)
+_HUMIDITY_MOVE = np.array([0, 0, 1, -1, 0], dtype=np.int32)
 
 
 class HomeParams(NamedTuple):
@@ -198,9 +198,11 @@ def home_params(
 def _move(temperature_index, humidity_index, th_action, n_temperatures, n_humidities):
     """Apply a TH action code (incT, decT, incH, decH, none) on the grid, clamped at its ends."""
     temperature_index = jnp.clip(
-        temperature_index + _TEMPERATURE_MOVE[th_action], 0, n_temperatures - 1
+        temperature_index + jnp.asarray(_TEMPERATURE_MOVE)[th_action], 0, n_temperatures - 1
     )
-    humidity_index = jnp.clip(humidity_index + _HUMIDITY_MOVE[th_action], 0, n_humidities - 1)
+    humidity_index = jnp.clip(
+        humidity_index + jnp.asarray(_HUMIDITY_MOVE)[th_action], 0, n_humidities - 1
+    )
     return temperature_index, humidity_index
 
 

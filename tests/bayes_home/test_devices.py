@@ -226,3 +226,17 @@ def test_bad_process_numbers_are_named_before_the_runtime_starts(
         monkeypatch.setenv(variable, value)
     with pytest.raises(ValueError, match=message):
         initialize_distributed(**arguments)
+
+
+def test_building_the_command_line_leaves_jax_unstarted():
+    """``reproduce --coordinator`` starts JAX's distributed runtime after the parser is built,
+    which JAX refuses once its backend has started: no module the parser imports may make a JAX
+    array at import. Checked in a fresh interpreter (this one has long started JAX)."""
+    code = (
+        "from bayes_home.cli import build_parser; build_parser(); "
+        "from jax._src import xla_bridge; print(bool(xla_bridge._backends))"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=300
+    )
+    assert result.stdout.strip() == "False", result.stderr
