@@ -3,9 +3,9 @@
 - ``plot_trace`` and ``plot_posterior``: ArviZ's trace and marginal posterior of every
   preference variable of a fitted DataTree (``inference.diagnostics.to_datatree``);
 - ``plot_ppc``: replicated temperature/humidity readings drawn from the model (``z`` drawn from
-  its enumerated posterior, ``replicate_observations``) against the observed ones, per activity:
-  empirical CDFs for continuous readings; for readings on a grid, the share of readings at each
-  grid point, observed (bars) against the replicates' 90 % band (``grid_ppc``), whose coverage
+  its enumerated posterior, ``replicate_observations``) against the observed ones, per activity,
+  as empirical CDFs; for readings on a grid ``plot_grid_ppc``: the share of readings at each grid
+  point, observed (bars) against the replicates' 90 % band (``grid_ppc``), whose coverage
   ``ppc_coverage`` counts.
 """
 
@@ -35,6 +35,7 @@ __all__ = [
     "PPC_BAND",
     "GridPpc",
     "grid_ppc",
+    "plot_grid_ppc",
     "plot_posterior",
     "plot_ppc",
     "plot_trace",
@@ -234,13 +235,10 @@ def plot_ppc(
     tree: xr.DataTree,
     episodes: EpisodeBatch,
     num_replicates: int = PPC_REPLICATES,
-    grid: ReadingGrid | None = None,
 ) -> Figure:
     """Posterior predictive check: empirical CDFs of the valid readings per activity, observed
-    (black) against ``num_replicates`` replications from the posterior (thin blue); on ``grid``
-    (a model fitted with it) the grid version, ``plot_grid_ppc``."""
-    if grid is not None:
-        return plot_grid_ppc(grid_ppc(key, tree, episodes, grid, num_replicates))
+    (black) against ``num_replicates`` replications from the posterior (thin blue). For readings
+    on a grid: ``plot_grid_ppc(grid_ppc(...))``."""
     temperature, humidity = _posterior_replicates(key, tree, episodes, num_replicates)
     mask = np.asarray(episodes.mask)
     activity = np.asarray(episodes.activity)

@@ -409,10 +409,8 @@ def run_diagnostics(
     With ``grid`` both are the discretised models without an sd floor, and the continuous 12d
     model (``config.prior``'s floor) is fitted as well and compared beside them.
     """
-    fitted = dataclasses.replace(
-        config, prior=dataclasses.replace(config.prior, std_floor=(0.0, 0.0))
-    )
-    fitted = config if grid is None else fitted
+    floor_free = dataclasses.replace(config.prior, std_floor=(0.0, 0.0))
+    fitted = config if grid is None else dataclasses.replace(config, prior=floor_free)
     trees = {}
     for key_fit, (name, n_activities) in zip(
         jax.random.split(key, len(REPRESENTATIONS)), REPRESENTATIONS.items(), strict=True

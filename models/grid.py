@@ -37,10 +37,16 @@ _MIN_SCALE_PER_STEP = 0.02
 _FAR = 40.0  # standard scores beyond a cell taken as infinitely far (normal mass beyond: 1e-350)
 
 
-def _check_triple(name: str, value) -> tuple[float, float]:
-    """A (temperature, humidity) pair of finite floats, or ValueError naming ``name``."""
+def check_pair(name: str, value, *, lowest: str | None = None) -> tuple[float, float]:
+    """``value`` as a (temperature, humidity) pair of floats, or ValueError naming ``name``:
+    both finite, and > 0 (``lowest="positive"``) or ≥ 0 (``lowest="non-negative"``) when asked.
+    The one check of every pair of the models package."""
     if len(value) != 2 or not all(np.isfinite(float(v)) for v in value):
         raise ValueError(f"{name}={value!r}: expected (temperature, humidity), two finite floats")
+    if lowest == "positive" and min(value) <= 0:
+        raise ValueError(f"{name}={value!r}: both entries must be > 0")
+    if lowest == "non-negative" and min(value) < 0:
+        raise ValueError(f"{name}={value!r}: both entries must be ≥ 0")
     return tuple(float(v) for v in value)
 
 
@@ -59,7 +65,7 @@ class ReadingGrid:
     def __post_init__(self) -> None:
         for name in ("low", "high", "step"):
             # Tuples of floats: configs are hashed as static jit arguments.
-            object.__setattr__(self, name, _check_triple(name, getattr(self, name)))
+            object.__setattr__(self, name, check_pair(name, getattr(self, name)))
         for v, variable in enumerate(("temperature", "humidity")):
             low, high, step = self.low[v], self.high[v], self.step[v]
             if not step > 0:

@@ -35,6 +35,7 @@ from numpyro.distributions import constraints
 from models.grid import (
     DiscretisedNormal,
     ReadingGrid,
+    check_pair,
     discretised_normal_log_prob,
     discretised_student_t_log_prob,
 )
@@ -110,17 +111,6 @@ class NormalInverseGamma(NamedTuple):
     beta: Array
 
 
-def _check_pair(name: str, value: tuple[float, float], *, lowest: str | None) -> None:
-    """Raise ValueError unless ``value`` is a (temperature, humidity) pair of finite floats,
-    both > 0 (``lowest="positive"``) or ≥ 0 (``lowest="non-negative"``) when asked."""
-    if len(value) != N_VARIABLES or not all(np.isfinite(v) for v in value):
-        raise ValueError(f"{name}={value!r}: expected (temperature, humidity), two finite floats")
-    if lowest == "positive" and min(value) <= 0:
-        raise ValueError(f"{name}={value!r}: both entries must be > 0")
-    if lowest == "non-negative" and min(value) < 0:
-        raise ValueError(f"{name}={value!r}: both entries must be ≥ 0")
-
-
 @dataclass(frozen=True)
 class PreferencePrior:
     """Priors on the preference parameters; every pair is (temperature degC, humidity %RH).
@@ -143,10 +133,10 @@ class PreferencePrior:
     nig_alpha: float = 2.0  # > 1 so that E[sigma^2] is finite
 
     def __post_init__(self) -> None:
-        _check_pair("mean_loc", self.mean_loc, lowest=None)
+        check_pair("mean_loc", self.mean_loc)
         for name in ("mean_scale", "std_scale"):
-            _check_pair(name, getattr(self, name), lowest="positive")
-        _check_pair("std_floor", self.std_floor, lowest="non-negative")
+            check_pair(name, getattr(self, name), lowest="positive")
+        check_pair("std_floor", self.std_floor, lowest="non-negative")
         for name in ("mean_loc", "mean_scale", "std_scale", "std_floor"):
             # Tuples, not lists from TOML: configs are hashed as static jit arguments.
             object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
