@@ -202,6 +202,17 @@ def _step_log_likelihood(
     return nig_log_predictive(posterior, jnp.where(valid, reading, 0.0), config.grid).sum(-1)
 
 
+def _observe(moments: MomentState, params, activity, temperature, humidity, valid, config):
+    """One step's (log-likelihood given the episode so far (n_occupants,), 0 where the step is
+    not valid or reads NaN; whether it counted; the episode's moments after it)."""
+    valid = jnp.asarray(valid) & jnp.isfinite(temperature) & jnp.isfinite(humidity)
+    log_likelihood = _step_log_likelihood(
+        moments, params, activity, temperature, humidity, valid, config
+    )
+    moments = update_moments(moments, activity, temperature, humidity, valid)
+    return jnp.where(valid, log_likelihood, 0.0), valid, moments
+
+
 def update_belief(
     state: BeliefState,
     params: FilterParams,
@@ -215,13 +226,11 @@ def update_belief(
 
     A step that is not ``valid`` or has a NaN reading leaves the state unchanged.
     """
-    valid = jnp.asarray(valid) & jnp.isfinite(temperature) & jnp.isfinite(humidity)
-    log_likelihood = _step_log_likelihood(
+    log_likelihood, counted, moments = _observe(
         state.moments, params, activity, temperature, humidity, valid, config
     )
     joint = state.log_belief + log_likelihood
-    log_belief = jnp.where(valid, joint - logsumexp(joint), state.log_belief)
-    moments = update_moments(state.moments, activity, temperature, humidity, valid)
+    log_belief = jnp.where(counted, joint - logsumexp(joint), state.log_belief)
     return BeliefState(log_belief=log_belief, moments=moments)
 
 
@@ -268,12 +277,8 @@ def _sequential_log_evidence(
 
     def step(carry, observation):
         moments, total = carry
-        activity_t, temperature_t, humidity_t, valid_t = observation
-        valid_t = valid_t & jnp.isfinite(temperature_t) & jnp.isfinite(humidity_t)
-        log_likelihood = _step_log_likelihood(moments, params, *observation[:3], valid_t, config)
-        total = total + jnp.where(valid_t, log_likelihood, 0.0)
-        moments = update_moments(moments, activity_t, temperature_t, humidity_t, valid_t)
-        return (moments, total), None
+        log_likelihood, _, moments = _observe(moments, params, *observation, config)
+        return (moments, total + log_likelihood), None
 
     n_occupants = params.nig.loc.shape[0]
     start = (init_moments(n_activities), jnp.zeros((n_occupants,), params.nig.loc.dtype))
