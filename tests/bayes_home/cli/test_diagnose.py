@@ -190,3 +190,20 @@ def test_diagnose_help_lists_the_outputs(capsys):
     text = capsys.readouterr().out
     for name in OUTPUT_FILES:
         assert name in text
+
+
+def test_readings_grid_on_a_continuous_log_is_refused_before_the_fit(diagnosed, capsys, tmp_path):
+    """The fixture's log holds readings drawn from the continuous model: asking for the grid
+    likelihood names the option and writes nothing (the check runs before NUTS)."""
+    folder, _, _ = diagnosed
+    out = tmp_path / "out"
+    code = main(["diagnose", str(folder / "log.csv"), "--out", str(out), "--readings", "grid"])
+    assert code == 2
+    error = capsys.readouterr().err
+    assert "--readings grid: the log has no run record naming its home's grid" in error
+    assert not out.exists()
+
+
+def test_the_printed_verdict_names_continuous_readings(diagnosed):
+    _, _, printed = diagnosed
+    assert "readings: continuous, Gaussian densities (no grid in the log)" in printed
