@@ -2,17 +2,20 @@
 
 Experiment B runs the LSTM (DRQN) baseline, Experiment C the Transformer; one declaration
 serves both. For every seed the occupants are trained alone (shared with Experiment A through
-the occupant cache), then, for each number of occupants N (2 … 5 by default), three cells:
+the occupant cache), then, for each number of occupants N (2 … 5 by default), four cells:
 
 - **without SHS**: each occupant alone, 50 episodes (its reward and TH-setting steps);
 - **POSHS**: Experiment A's protocol (150 training episodes in shadow mode, 50 test episodes per
   occupant, applied; ``experiments.poshs_cell``);
 - **the network**: 175 training episodes in shadow mode, 50 test episodes per occupant, applied;
-  identification by the KS test of embeddings.
+  identification by the KS test of embeddings;
+- **the oracle SHS**: presses what the occupant at home would press next
+  (``bayes_home.oracle_shs``), 50 test episodes per occupant, applied: the ceiling of Table 2.
 
 Outputs (``experiments.exp_bc_outputs``): Table 1 (the network's accuracy and F1 beside the
-paper's), Table 2 (occupant reward per SHS), Fig. 4 (TH-setting steps per SHS), Fig. 5
-(training loss). The cells are units of ``experiments.runner``, ``workers`` at a time.
+paper's), Table 2 (occupant reward per SHS, each SHS's share of the oracle's gain), Fig. 4
+(TH-setting steps per SHS), Fig. 5 (training loss). The cells are units of
+``experiments.runner``, ``workers`` at a time.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from bayes_home.baselines.controller import NETWORKS, NeuralShsConfig, run_neura
 from bayes_home.baselines.dqn import QLearningConfig
 from bayes_home.config import HomeConfig, TrainingConfig, config_from_table
 from bayes_home.occupants import TrainedOccupants, episode_metrics
+from bayes_home.oracle_shs import run_oracle_shs
 from bayes_home.poshs import PoshsConfig
 from bayes_home.simulation import simulate
 from experiments import exp_bc_outputs
@@ -55,6 +59,7 @@ __all__ = [
     "KINDS",
     "NeuralExperimentConfig",
     "NeuralUnitResult",
+    "OracleUnitResult",
     "WithoutShsResult",
     "default_config",
     "load_neural_experiment_config",
@@ -66,7 +71,9 @@ __all__ = [
 _CONFIGS = Path(__file__).resolve().parent / "configs"
 DEFAULT_CONFIGS = {"lstm": _CONFIGS / "exp_b.toml", "transformer": _CONFIGS / "exp_c.toml"}
 FOLDERS = {"lstm": "exp_b", "transformer": "exp_c"}
-KINDS = ("without_shs", "poshs", "network")  # the cells of each N
+KINDS = ("without_shs", "poshs", "network", "oracle_shs")  # the cells of each N
+# The protocol needs a training episode (bayes_home.shs.who_is_home); the oracle learns nothing.
+ORACLE_TRAIN_EPISODES = 1
 
 
 @dataclass(frozen=True)
@@ -122,7 +129,8 @@ class NeuralExperimentConfig:
         return dataclasses.replace(self, **changes)
 
     def unit_name(self, kind: str, n: int) -> str:
-        """``without_shs_n2``, ``poshs_n2``, ``lstm_n2`` …: a cell's unit and file name."""
+        """``without_shs_n2``, ``poshs_n2``, ``lstm_n2``, ``oracle_shs_n2`` …: a cell's unit and
+        file name."""
         return f"{self.network if kind == 'network' else kind}_n{n}"
 
     def to_dict(self) -> dict[str, Any]:
@@ -150,6 +158,16 @@ class NeuralUnitResult(NamedTuple):
     occupant_reward: np.ndarray
     th_steps: np.ndarray
     shs_moves: np.ndarray
+
+
+class OracleUnitResult(NamedTuple):
+    """Raw results of the oracle SHS's unit, (seeds, E) each: its training episode, then test."""
+
+    phase: np.ndarray  # 0 = training, 1 = test
+    occupant: np.ndarray  # who was home
+    occupant_reward: np.ndarray  # the occupant's episode reward
+    th_steps: np.ndarray  # the occupant's TH-setting steps
+    shs_moves: np.ndarray  # the oracle's presses applied
 
 
 def load_neural_experiment_config(path: str | Path) -> NeuralExperimentConfig:
@@ -199,6 +217,23 @@ def _run_network(
     )
 
 
+def _run_oracle(
+    config: NeuralExperimentConfig, occupants: Sequence[TrainedOccupants]
+) -> OracleUnitResult:
+    """The oracle SHS on every seed at once."""
+    result = run_shs_on_seeds(
+        run_oracle_shs,
+        "oracle_shs",
+        config,
+        None,
+        ORACLE_TRAIN_EPISODES,
+        config.test_episodes,
+        occupants,
+    )
+    log = result.log
+    return OracleUnitResult(*(np.asarray(getattr(log, name)) for name in OracleUnitResult._fields))
+
+
 def _run_without_shs(
     config: NeuralExperimentConfig, occupants: Sequence[TrainedOccupants]
 ) -> WithoutShsResult:
@@ -223,6 +258,9 @@ def _unit(config: NeuralExperimentConfig, kind: str, n: int) -> Unit:
     if kind == "network":
         own = {"train_episodes": config.train_episodes, "neural": dataclasses.asdict(config.neural)}
         result_type, run = NeuralUnitResult, _run_network
+    elif kind == "oracle_shs":
+        own = {"train_episodes": ORACLE_TRAIN_EPISODES}
+        result_type, run = OracleUnitResult, _run_oracle
     else:
         own, result_type, run = {}, WithoutShsResult, _run_without_shs
     record = unit_record(

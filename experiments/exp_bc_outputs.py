@@ -1,9 +1,19 @@
 """Experiments B and C's outputs from their units: ``summary.json``, ``table1_<network>.csv``,
-``table2_rewards.csv``, the printed tables, Fig. 4 (TH-setting steps) and Fig. 5 (loss)."""
+``table2_rewards.csv``, the printed tables, Fig. 4 (TH-setting steps) and Fig. 5 (loss).
+
+Table 2 beside the paper's: each SHS's mean test reward, and what it gains over the home without
+an SHS measured against the oracle SHS (``bayes_home.oracle_shs``), per seed, paired by seed
+(every cell of a seed has the same occupants):
+
+- ``reward_gain[N][shs]``: reward with the SHS − reward without one;
+- ``gain_share[N][shs]``: its gain / the oracle's gain (1 = all the oracle gets, 0 = nothing);
+- ``worst_occupant_cell[N][shs]``: the (seed, occupant) the SHS serves worst, its mean test
+  reward with the SHS − its mean reward alone (negative: the SHS costs that occupant reward).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -27,29 +37,105 @@ from experiments.scores import at_test, shs_identification_cell
 if TYPE_CHECKING:
     from experiments.exp_bc import NeuralExperimentConfig
 
-__all__ = ["format_tables", "neural_experiment_summary", "tables", "write_figures"]
+__all__ = [
+    "ORACLE",
+    "WITHOUT_SHS",
+    "format_tables",
+    "gain_shares",
+    "neural_experiment_summary",
+    "reward_gains",
+    "tables",
+    "worst_occupant_cell",
+    "write_figures",
+]
 
 NETWORKS_OF_THE_PAPER = ("lstm", "transformer")  # the Table 1 columns each summary carries
 PARAMETER_KEY = 0  # initialises the network whose parameters are counted (any key would do)
+WITHOUT_SHS = "without_shs"  # the summary key of the home without an SHS
+ORACLE = "oracle_shs"  # … and of the oracle SHS, the ceiling of the gain shares
 
 
 def _result(config: NeuralExperimentConfig, results: Mapping[str, Any], kind: str, n: int):
     return results.get(config.unit_name(kind, n))
 
 
+def _shs_cells(config: NeuralExperimentConfig) -> tuple[tuple[str, str], ...]:
+    """(cell kind, summary key) of every SHS, in Table 2's order."""
+    return (("poshs", "poshs"), ("network", config.network), (ORACLE, ORACLE))
+
+
 def _test_means(
     config: NeuralExperimentConfig, results: Mapping[str, Any], n: int, field_name: str
 ) -> dict[str, np.ndarray]:
-    """Per-seed test means of ``field_name`` for every SHS (and without one) with N occupants."""
+    """Per-seed test means of ``field_name`` for every SHS (and without one) with N occupants, in
+    float64 (a gain is a small difference of two of them)."""
     values = {}
-    alone = _result(config, results, "without_shs", n)
+    alone = _result(config, results, WITHOUT_SHS, n)
     if alone is not None:
-        values["without_shs"] = getattr(alone, field_name).reshape(config.seeds, -1).mean(1)
-    for kind, key in (("poshs", "poshs"), ("network", config.network)):
+        values[WITHOUT_SHS] = _float64(getattr(alone, field_name)).reshape(config.seeds, -1).mean(1)
+    for kind, key in _shs_cells(config):
         result = _result(config, results, kind, n)
         if result is not None:
-            values[key] = at_test(getattr(result, field_name), result.phase).mean(1)
+            values[key] = _float64(at_test(getattr(result, field_name), result.phase)).mean(1)
     return values
+
+
+def _float64(values) -> np.ndarray:
+    """``values`` as a float64 array."""
+    return np.asarray(values, np.float64)
+
+
+def reward_gains(rewards: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Per seed, each SHS's mean test reward − the home's without an SHS (``rewards``: per-seed
+    means by summary key, as ``_test_means``); none without the home's own."""
+    if WITHOUT_SHS not in rewards:
+        return {}
+    alone = _float64(rewards[WITHOUT_SHS])
+    return {shs: _float64(v) - alone for shs, v in rewards.items() if shs != WITHOUT_SHS}
+
+
+def gain_shares(gains: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Per seed, each SHS's gain / the oracle SHS's gain (``gains``: ``reward_gains``); none
+    without the oracle, or when on some seed the oracle gains nothing (no share is defined)."""
+    ceiling = gains.get(ORACLE)
+    if ceiling is None or np.any(ceiling <= 0):
+        return {}
+    return {shs: gain / ceiling for shs, gain in gains.items() if shs != ORACLE}
+
+
+def worst_occupant_cell(
+    reward: np.ndarray,
+    occupant: np.ndarray,
+    alone: np.ndarray,
+    seeds: Sequence[int],
+    letters: Sequence[str],
+) -> dict[str, Any]:
+    """The (seed, occupant) an SHS serves worst: the smallest mean test reward of an occupant
+    with the SHS (``reward``, true ``occupant``: (seeds, test E)) − its mean reward alone
+    (``alone``: (seeds, n, episodes), occupant-major as ``simulate``), on the same seed."""
+    n = len(letters)
+    home = occupant[..., None] == np.arange(n)  # (seeds, test E, n)
+    with_shs = (_float64(reward)[..., None] * home).sum(1) / home.sum(1)
+    difference = with_shs - _float64(alone).reshape(len(seeds), n, -1).mean(-1)
+    s, i = np.unravel_index(np.argmin(difference), difference.shape)
+    return {"reward_difference": float(difference[s, i]), "seed": seeds[s], "occupant": letters[i]}
+
+
+def _worst_cells(config, results, n: int) -> dict[str, dict[str, Any]]:
+    """``worst_occupant_cell`` of every SHS run with N occupants (none without the home's own)."""
+    alone = _result(config, results, WITHOUT_SHS, n)
+    cells = {}
+    for kind, name in _shs_cells(config):
+        result = _result(config, results, kind, n)
+        if result is not None and alone is not None:
+            cells[name] = worst_occupant_cell(
+                at_test(result.occupant_reward, result.phase),
+                at_test(result.occupant, result.phase),
+                alone.occupant_reward,
+                config.seed_list,
+                config.letters[:n],
+            )
+    return cells
 
 
 def _summary_of_n(config, results, n: int, summary: dict[str, Any]) -> None:
@@ -59,12 +145,22 @@ def _summary_of_n(config, results, n: int, summary: dict[str, Any]) -> None:
         result = _result(config, results, kind, n)
         if result is not None:
             summary.setdefault(name, {})[key] = shs_identification_cell(result, letters)
-    for block, field_name in (("rewards", "occupant_reward"), ("th_steps", "th_steps")):
-        values = _test_means(config, results, n, field_name)
+    rewards = _test_means(config, results, n, "occupant_reward")
+    gains = reward_gains(rewards)
+    blocks = {
+        "rewards": rewards,
+        "reward_gain": gains,
+        "gain_share": gain_shares(gains),
+        "th_steps": _test_means(config, results, n, "th_steps"),
+    }
+    for block, values in blocks.items():
         if values:
             summary.setdefault(block, {})[key] = {
                 shs: interval_summary(v) for shs, v in values.items()
             }
+    worst = _worst_cells(config, results, n)
+    if worst:
+        summary.setdefault("worst_occupant_cell", {})[key] = worst
     network = _result(config, results, "network", n)
     if network is not None:
         training = network.phase[0] == 0
@@ -130,17 +226,29 @@ def _table1_rows(config: NeuralExperimentConfig, summary: Mapping[str, Any]) -> 
     return rows
 
 
+def _of_n(summary: Mapping[str, Any], block: str, n: int) -> Mapping[str, Any]:
+    """The cells of ``block`` with N occupants (empty where none was computed)."""
+    return summary.get(block, {}).get(str(n), {})
+
+
 def _reward_rows(config: NeuralExperimentConfig, summary: Mapping[str, Any]) -> list[dict]:
-    """Rows of ``table2_rewards.csv``: per N and SHS, reward and TH-setting steps."""
+    """Rows of ``table2_rewards.csv``: per N and SHS, reward, its gain over the home without an
+    SHS and share of the oracle's gain, the occupant it serves worst, and TH-setting steps."""
     rows = []
     for n in config.occupant_counts:
-        for shs, value in summary.get("rewards", {}).get(str(n), {}).items():
+        for shs, value in _of_n(summary, "rewards", n).items():
+            worst = _of_n(summary, "worst_occupant_cell", n).get(shs, {})
             rows.append({
                 "occupants": n,
                 "shs": shs,
                 **_interval_columns("reward", value),
                 "paper_reward": PAPER_TABLE2.get(n, {}).get(shs),
-                **_interval_columns("th_steps", summary["th_steps"][str(n)].get(shs)),
+                **_interval_columns("reward_gain", _of_n(summary, "reward_gain", n).get(shs)),
+                **_interval_columns("gain_share", _of_n(summary, "gain_share", n).get(shs)),
+                "worst_occupant_difference": worst.get("reward_difference"),
+                "worst_occupant_seed": worst.get("seed"),
+                "worst_occupant": worst.get("occupant"),
+                **_interval_columns("th_steps", _of_n(summary, "th_steps", n).get(shs)),
                 "seeds": config.seeds,
             })  # fmt: skip
     return rows
@@ -166,12 +274,27 @@ def format_tables(config: NeuralExperimentConfig, summary: Mapping[str, Any]) ->
                 f"{'':<{len(network) + 2}}{n}  {format_interval(cell['mean_accuracy'], 2):<20}"
                 f"{format_interval(cell['mean_f1'], 2):<21}{paper}"
             )
-    lines.append("occupant reward: N  SHS          mean (95% CI)            paper")
+    lines.append(
+        "occupant reward: N  SHS          mean (95% CI)            gain share (95% CI)  "
+        "worst occupant (seed)  paper"
+    )
     for n in config.occupant_counts:
-        for shs, value in summary.get("rewards", {}).get(str(n), {}).items():
+        for shs, value in _of_n(summary, "rewards", n).items():
+            share = format_interval(_of_n(summary, "gain_share", n).get(shs), 2)
+            worst = _worst_text(_of_n(summary, "worst_occupant_cell", n).get(shs))
             paper = PAPER_TABLE2.get(n, {}).get(shs, MISSING)
-            lines.append(f"{'':<17}{n}  {shs:<13}{format_interval(value, 1):<25}{paper}")
+            lines.append(
+                f"{'':<17}{n}  {shs:<13}{format_interval(value, 1):<25}{share:<21}{worst:<23}"
+                f"{paper}"
+            )
     return "\n".join(lines)
+
+
+def _worst_text(cell: Mapping[str, Any] | None) -> str:
+    """``"-1.3 b (3)"``: the worst-served occupant's reward difference, letter and seed."""
+    if cell is None:
+        return MISSING
+    return f"{cell['reward_difference']:+.1f} {cell['occupant']} ({cell['seed']})"
 
 
 def write_figures(

@@ -40,6 +40,7 @@ SHS_LABELS = {
     "poshs": "POSHS",
     "lstm": "LSTM",
     "transformer": "Transformer",
+    "oracle_shs": "oracle SHS",  # presses what the occupant would (bayes_home.oracle_shs)
 }
 
 

@@ -3,7 +3,8 @@
 ``write_report(folder)`` reads whichever of ``exp_a/summary.json`` (POSHS and the oracle),
 ``exp_b/summary.json`` (LSTM) and ``exp_c/summary.json`` (Transformer) exist and writes one
 markdown file: Table 1 (mean accuracy and F1), the Experiment A variants and new-occupant ROC
-AUCs, Table 2 (mean occupant reward), the TH-setting steps with a combined Fig. 4
+AUCs, Table 2 (mean occupant reward, with the oracle SHS and each SHS's share of its gain over
+the home without an SHS), the TH-setting steps with a combined Fig. 4
 (``fig4_th_steps_all.png``), parameter counts, the cells that differ notably from the paper, and
 links to every figure. Our values are written ``mean [low, high]`` (the 95% interval over seeds)
 with the paper's value beside them. Nothing is recomputed: every number comes from a summary.
@@ -326,7 +327,7 @@ def _differences_section(lines: Sequence[str]) -> list[str]:
 def render_report(folder: Path, summaries: Mapping[str, Mapping], drew_th_steps: bool) -> str:
     """The markdown text of the report (figures are linked relative to ``folder``)."""
     table1 = table1_cells(summaries)
-    rewards = shs_cells(summaries, "rewards", paper_table="table2")
+    rewards = shs_cells(summaries, "rewards", paper_table="table2", share_block="gain_share")
     th_steps = shs_cells(summaries, "th_steps")
     exp_a = summaries.get("exp_a", {})
     sections = [
@@ -336,7 +337,11 @@ def render_report(folder: Path, summaries: Mapping[str, Mapping], drew_th_steps:
         _roc_section(exp_a),
         _shs_section(
             "## Table 2: mean occupant reward",
-            "The occupant's episode reward on the test episodes (maximum 294), per SHS.",
+            "The occupant's episode reward on the test episodes (maximum 294), per SHS. The "
+            "oracle SHS knows who is home and presses what they would press next: the ceiling. "
+            "share: the SHS's gain over the home without an SHS as a part of the oracle's, per "
+            "seed (1 = all the oracle gets, 0 = nothing), against the oracle of its own "
+            "experiment.",
             rewards,
             REWARD,
         ),

@@ -22,6 +22,7 @@ __all__ = [
     "NEURAL_EXPERIMENTS",
     "OCCUPANT_COUNTS",
     "REWARD",
+    "SHARE_DIGITS",
     "SHS_ORDER",
     "TABLE1_COLUMNS",
     "TH_STEPS",
@@ -36,8 +37,8 @@ __all__ = [
 ]
 
 OCCUPANT_COUNTS = ("2", "3", "4", "5")  # SPEC §8: the paper's N
-# Experiments B and C both score the home without an SHS and the POSHS, identically; B is read
-# first and C fills in what B lacks.
+# Experiments B and C both score the home without an SHS, the POSHS and the oracle SHS,
+# identically; B is read first and C fills in what B lacks.
 NEURAL_EXPERIMENTS = ("exp_b", "exp_c")
 LABELS = {**SHS_LABELS, "oracle": "oracle"}  # how each method is named in the report
 # Table 1 columns: (experiment folder, summary key of its identification cells).
@@ -47,7 +48,7 @@ TABLE1_COLUMNS = (
     ("exp_c", "transformer"),
     ("exp_a", "oracle"),
 )
-SHS_ORDER = tuple(SHS_LABELS)  # Table 2 and Fig. 4 columns: without SHS, POSHS, LSTM, Transformer
+SHS_ORDER = tuple(SHS_LABELS)  # Table 2 and Fig. 4 columns: without SHS, POSHS, … oracle SHS
 
 
 class Quantity(NamedTuple):
@@ -64,13 +65,16 @@ F1 = Quantity("F1", 2, 2, 0.05)
 REWARD = Quantity("mean occupant reward", 1, 0, 2.0)  # reward points (maximum 294 per episode)
 TH_STEPS = Quantity("TH-setting steps", 1, 0, math.inf)  # the paper gives a figure, no numbers
 AUC_DIGITS = 3
+SHARE_DIGITS = 2  # decimals of a share of the oracle's gain
 
 
 class Cell(NamedTuple):
-    """A table cell: our interval (``{"mean", "ci95"}``, None if not run), the paper's value."""
+    """A table cell: our interval (``{"mean", "ci95"}``, None if not run), the paper's value and
+    the SHS's share of the oracle's gain (an interval, Table 2 only)."""
 
     ours: Mapping[str, Any] | None
     paper: float | None = None
+    share: Mapping[str, Any] | None = None
 
 
 # -- reading ---------------------------------------------------------------------------------
@@ -136,23 +140,37 @@ def table1_cells(summaries: Mapping[str, Mapping]) -> dict[str, dict[str, dict[s
 
 
 def shs_cells(
-    summaries: Mapping[str, Mapping], block: str, paper_table: str | None = None
+    summaries: Mapping[str, Mapping],
+    block: str,
+    paper_table: str | None = None,
+    share_block: str | None = None,
 ) -> dict[str, dict[str, Cell]]:
-    """``{N: {shs: Cell}}`` of ``block``, with the paper's values from ``paper.<paper_table>``."""
+    """``{N: {shs: Cell}}`` of ``block``, with the paper's values from ``paper.<paper_table>``
+    and the shares of the oracle's gain from ``share_block`` (read as ``block``, from Experiment
+    B then C: each SHS's share against the oracle of its own experiment)."""
     ours = _shs_block(summaries, block)
     paper = (paper_table and first_found(summaries, ("paper", paper_table))) or {}
+    shares = _shs_block(summaries, share_block) if share_block else {}
     return {
-        n: {shs: Cell(ours.get(n, {}).get(shs), paper.get(n, {}).get(shs)) for shs in SHS_ORDER}
+        n: {
+            shs: Cell(
+                ours.get(n, {}).get(shs), paper.get(n, {}).get(shs), shares.get(n, {}).get(shs)
+            )
+            for shs in SHS_ORDER
+        }
         for n in OCCUPANT_COUNTS
     }
 
 
 def cell_text(cell: Cell, quantity: Quantity) -> str:
-    """Our interval with the paper's value beside it in parentheses (when the paper has one)."""
-    ours = format_interval(cell.ours, quantity.digits)
-    if cell.paper is None:
-        return ours
-    return f"{ours} (paper {format_number(cell.paper, quantity.paper_digits)})"
+    """Our interval with the paper's value beside it in parentheses (when the paper has one),
+    then the share of the oracle's gain (when there is one)."""
+    text = format_interval(cell.ours, quantity.digits)
+    if cell.paper is not None:
+        text += f" (paper {format_number(cell.paper, quantity.paper_digits)})"
+    if cell.share is not None:
+        text += f"; share {format_interval(cell.share, SHARE_DIGITS)}"
+    return text
 
 
 # -- notable differences ---------------------------------------------------------------------

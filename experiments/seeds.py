@@ -1,7 +1,7 @@
 """The random streams of an experiment seed, each named, each derived in one place.
 
 Every cell of every experiment draws its randomness from the experiment's integer seeds
-(``first_seed … first_seed + seeds − 1``). One seed feeds four independent streams:
+(``first_seed … first_seed + seeds − 1``). One seed feeds five independent streams:
 
 ==============  ==================================  ============================================
 stream          derived as                          consumed by
@@ -11,6 +11,7 @@ stream          derived as                          consumed by
                                                     occupant
 ``poshs``       ``fold_in(key(seed), 1)``           ``run_poshs(key, …)``
 ``network``     ``fold_in(key(seed), 2)``           ``run_neural_shs(key, …)``
+``oracle_shs``  ``fold_in(key(seed), 3)``           ``run_oracle_shs(key, …)``
 ``without_shs`` ``1000 · seed + 3`` (an int)        ``simulate(trained, episodes, seed)``
 ==============  ==================================  ============================================
 
@@ -28,9 +29,9 @@ import jax.numpy as jnp
 
 __all__ = ["STREAMS", "stream_key", "stream_keys", "stream_seed"]
 
-_KEY_SALTS = {"poshs": 1, "network": 2}  # stream → n of fold_in(key(seed), n)
+_KEY_SALTS = {"poshs": 1, "network": 2, "oracle_shs": 3}  # stream → n of fold_in(key(seed), n)
 _INTEGER_SALTS = {"occupants": None, "without_shs": 3}  # stream → m of 1000 · seed + m
-STREAMS = ("occupants", "poshs", "network", "without_shs")
+STREAMS = ("occupants", "poshs", "network", "oracle_shs", "without_shs")
 _SEED_SCALE = 1000  # the without-SHS rollouts' integer seed: 1000 · seed + 3
 
 
@@ -47,7 +48,7 @@ def stream_seed(stream: str, seed: int) -> int:
 
 
 def stream_key(stream: str, seed: int) -> jax.Array:
-    """The PRNG key of a key stream (``poshs``, ``network``) of ``seed``."""
+    """The PRNG key of a key stream (``poshs``, ``network``, ``oracle_shs``) of ``seed``."""
     _check(stream, _KEY_SALTS)
     return jax.random.fold_in(jax.random.key(seed), _KEY_SALTS[stream])
 

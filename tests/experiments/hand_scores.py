@@ -22,6 +22,12 @@ def hand_scores(true, predicted, n):
     return accuracy, f1
 
 
+def hand_mean(values):
+    """The mean by Python's ``sum``, one float at a time."""
+    values = [float(v) for v in values]
+    return sum(values) / len(values)
+
+
 def hand_auc(negative, positive):
     """P(a positive scores above a negative), ties half: every pair compared."""
     pairs = [(p > q) + 0.5 * (p == q) for p in positive for q in negative]

@@ -1,4 +1,5 @@
-"""Experiments B and C's runner: configs, a tiny end-to-end run, its outputs, and resuming."""
+"""Experiments B and C's runner: configs, a tiny end-to-end run, its outputs, and resuming;
+Table 2's gains over the home without an SHS on hand-made arrays."""
 
 import csv
 import dataclasses
@@ -18,8 +19,11 @@ from experiments.exp_bc import (
     run_neural_experiment,
     units,
 )
+from experiments.exp_bc_outputs import gain_shares, reward_gains, worst_occupant_cell
+from experiments.intervals import format_interval, interval_summary
 from experiments.paper import PAPER_TABLE1, PAPER_TABLE2
-from tests.experiments.hand_scores import SAME_SUM, hand_scores, unit_arrays
+from experiments.report import write_report
+from tests.experiments.hand_scores import SAME_SUM, hand_mean, hand_scores, unit_arrays
 
 TINY_TRAIN_EPISODES = 8  # network training episodes: enough to exercise learning and the pool
 TINY_TEST_EPISODES = 10  # per occupant; with 20 POSHS episodes the POSHS compile is Exp A's tiny
@@ -84,8 +88,10 @@ def test_restrict_and_unknown_keys(tmp_path):
         "lstm_n2",
         "without_shs_n4",
         "poshs_n4",
+        "oracle_shs_n4",
         "without_shs_n2",
         "poshs_n2",
+        "oracle_shs_n2",
     ]
     with pytest.raises(ValueError, match=r"experiment\.occupant_counts = \[7\].*some of"):
         NeuralExperimentConfig().restrict([7])
@@ -99,8 +105,16 @@ def test_summary_has_the_issue_layout(tiny_bc_run):
     _, summary, _ = tiny_bc_run
     cell = summary["lstm"]["2"]["mean_accuracy"]
     assert set(cell) == {"mean", "ci95"}
-    assert set(summary["rewards"]["2"]) == {"without_shs", "poshs", "lstm"}
-    assert set(summary["th_steps"]["2"]) == {"without_shs", "poshs", "lstm"}
+    assert set(summary["rewards"]["2"]) == {"without_shs", "poshs", "lstm", "oracle_shs"}
+    assert set(summary["th_steps"]["2"]) == {"without_shs", "poshs", "lstm", "oracle_shs"}
+    assert set(summary["reward_gain"]["2"]) == {"poshs", "lstm", "oracle_shs"}
+    assert set(summary["gain_share"]["2"]) == {"poshs", "lstm"}
+    assert set(summary["worst_occupant_cell"]["2"]) == {"poshs", "lstm", "oracle_shs"}
+    assert set(summary["worst_occupant_cell"]["2"]["poshs"]) == {
+        "reward_difference",
+        "seed",
+        "occupant",
+    }
     assert set(summary["poshs"]["2"]["mean_accuracy"]) == {"mean", "ci95"}
     assert len(summary["loss"]["2"]["mean"]) == TINY_TRAIN_EPISODES
     assert summary["parameters"]["lstm"] == 146_672  # tests/bayes_home/test_baselines.py
@@ -124,9 +138,39 @@ def test_outputs_are_written(tiny_bc_run):
     assert json.loads((folder / "summary.json").read_text()) == summary
     with open(folder / "table2_rewards.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
-    assert {row["shs"] for row in rows} == {"without_shs", "poshs", "lstm"}
-    paper = {row["shs"]: float(row["paper_reward"]) for row in rows}
-    assert paper == {k: v for k, v in PAPER_TABLE2[2].items() if k in paper}
+    assert [row["shs"] for row in rows] == ["without_shs", "poshs", "lstm", "oracle_shs"]
+    assert list(rows[0]) == [
+        "occupants",
+        "shs",
+        "reward",
+        "reward_ci95_low",
+        "reward_ci95_high",
+        "paper_reward",
+        "reward_gain",
+        "reward_gain_ci95_low",
+        "reward_gain_ci95_high",
+        "gain_share",
+        "gain_share_ci95_low",
+        "gain_share_ci95_high",
+        "worst_occupant_difference",
+        "worst_occupant_seed",
+        "worst_occupant",
+        "th_steps",
+        "th_steps_ci95_low",
+        "th_steps_ci95_high",
+        "seeds",
+    ]
+    paper = {row["shs"]: float(row["paper_reward"]) for row in rows if row["paper_reward"]}
+    assert paper == {k: v for k, v in PAPER_TABLE2[2].items() if k != "transformer"}
+    for row in rows:
+        share = summary["gain_share"]["2"].get(row["shs"])
+        assert row["gain_share"] == ("" if share is None else str(share["mean"]))
+        worst = summary["worst_occupant_cell"]["2"].get(row["shs"], {})
+        assert row["worst_occupant"] == worst.get("occupant", "")
+    text = "\n".join(printed)
+    assert "gain share (95% CI)" in text and "worst occupant (seed)" in text
+    oracle_line = next(line for line in text.splitlines() if " oracle_shs " in line)
+    assert format_interval(summary["rewards"]["2"]["oracle_shs"], 1) in oracle_line
     assert (out / "occupants").is_dir()  # trained occupants kept for the other experiments
     assert any("wrote" in line for line in printed)
 
@@ -138,12 +182,13 @@ def test_resuming_reuses_every_unit(tiny_bc_config, tiny_bc_run):
         tiny_bc_config, out, resume=True, progress=False, echo=printed.append
     )
     assert resumed == summary
-    assert any("reusing finished unit(s) lstm_n2, poshs_n2, without_shs_n2" in p for p in printed)
+    reused = "reusing finished unit(s) lstm_n2, oracle_shs_n2, poshs_n2, without_shs_n2"
+    assert any(reused in p for p in printed)
 
 
 def test_an_interrupted_run_resumed_gives_the_same_summary(tiny_bc_config, tiny_bc_run, tmp_path):
-    """Interrupted between units: the LSTM and POSHS units finished, the one without an SHS not
-    (unit files are written whole, so an interruption leaves each finished or absent; the
+    """Interrupted between units: the LSTM, POSHS and oracle units finished, the one without an
+    SHS not (unit files are written whole, so an interruption leaves each finished or absent; the
     cheapest unit is the one left to redo)."""
     out, summary, _ = tiny_bc_run
     shutil.copytree(out, tmp_path, dirs_exist_ok=True)  # with the trained occupants' cache
@@ -154,7 +199,7 @@ def test_an_interrupted_run_resumed_gives_the_same_summary(tiny_bc_config, tiny_
         tiny_bc_config, tmp_path, resume=True, progress=False, echo=printed.append
     )
     assert resumed == summary
-    assert any("reusing finished unit(s) lstm_n2, poshs_n2" in p for p in printed)
+    assert any("reusing finished unit(s) lstm_n2, oracle_shs_n2, poshs_n2" in p for p in printed)
     assert (tmp_path / "exp_b" / "units" / "without_shs_n2.npz").exists()  # recomputed
 
 
@@ -172,11 +217,14 @@ def test_the_summary_is_recomputed_from_the_unit_arrays(tiny_bc_run):
         cell = summary[shs]["2"]
         assert cell["mean_accuracy"]["mean"] == pytest.approx(accuracy.mean(), rel=SAME_SUM)
         assert cell["mean_f1"]["mean"] == pytest.approx(f1.mean(), rel=SAME_SUM)
+    for shs in ("lstm", "poshs", "oracle_shs"):
+        unit = unit_arrays(folder, f"{shs}_n2")
+        test = unit["phase"][0] == 1
         for block, name in (("rewards", "occupant_reward"), ("th_steps", "th_steps")):
-            expected = unit[name][:, test].mean()
+            expected = unit[name][:, test].astype(np.float64).mean()
             assert summary[block]["2"][shs]["mean"] == pytest.approx(expected, rel=SAME_SUM)
     alone = unit_arrays(folder, "without_shs_n2")
-    expected = alone["occupant_reward"].mean()
+    expected = alone["occupant_reward"].astype(np.float64).mean()
     assert summary["rewards"]["2"]["without_shs"]["mean"] == pytest.approx(expected, rel=SAME_SUM)
     lstm = unit_arrays(folder, "lstm_n2")
     training_loss = lstm["loss"][:, lstm["phase"][0] == 0]
@@ -204,6 +252,17 @@ def test_the_oracle_is_the_ceiling_of_every_controller_on_every_seed(tiny_bc_con
             assert np.mean(oracle) >= np.mean(ours) - one_episode, (shs, s)
 
 
+def test_the_report_of_a_tiny_run_has_the_oracle_column_and_the_shares(tiny_bc_run, tmp_path):
+    out, summary, _ = tiny_bc_run
+    shutil.copytree(out / "exp_b", tmp_path / "exp_b", ignore=shutil.ignore_patterns("units"))
+    text = write_report(tmp_path).read_text()
+    row = next(line for line in text.splitlines() if line.startswith("| 2 | ") and "284)" in line)
+    oracle = format_interval(summary["rewards"]["2"]["oracle_shs"], 1)
+    for shs in ("poshs", "lstm"):
+        assert f"; share {format_interval(summary['gain_share']['2'][shs], 2)} |" in row
+    assert row.endswith(f"| — (paper 293) | {oracle} |")  # no Transformer: no exp_c
+
+
 def test_the_cli_refuses_a_config_of_the_other_network(capsys):
     code = main(["reproduce", "exp-c", "--config", str(DEFAULT_CONFIGS["lstm"]), "--seeds", "1"])
     assert code == 2
@@ -220,7 +279,7 @@ def test_the_cli_help_lists_the_outputs(capsys):
 
 @pytest.mark.slow
 def test_experiment_c_interrupted_before_its_network_resumes_to_the_same_summary(tmp_path):
-    """Experiment C (Transformer) interrupted after its POSHS and no-SHS units: the Transformer's
+    """Experiment C (Transformer) interrupted after its other units: the Transformer's
     unit, recomputed on resume, gives the same summary as the uninterrupted run."""
     config = NeuralExperimentConfig(
         seeds=1,
@@ -240,4 +299,85 @@ def test_experiment_c_interrupted_before_its_network_resumes_to_the_same_summary
         config, tmp_path / "resumed", resume=True, progress=False, echo=printed.append
     )
     assert resumed == uninterrupted
-    assert any("reusing finished unit(s) poshs_n2, without_shs_n2" in p for p in printed)
+    reused = "reusing finished unit(s) oracle_shs_n2, poshs_n2, without_shs_n2"
+    assert any(reused in p for p in printed)
+
+
+def test_gains_shares_and_worst_cells_are_recomputed_from_the_unit_arrays(
+    tiny_bc_config, tiny_bc_run
+):
+    """Episode by episode from the saved units (one seed: the intervals' means are the seed's)."""
+    out, summary, _ = tiny_bc_run
+    folder, letters = out / "exp_b", tiny_bc_config.letters[:2]
+    alone = unit_arrays(folder, "without_shs_n2")["occupant_reward"][0]  # (occupant, episode)
+    without = hand_mean(alone.ravel())
+    units = {shs: unit_arrays(folder, f"{shs}_n2") for shs in ("poshs", "lstm", "oracle_shs")}
+    gains = {}
+    for shs, unit in units.items():
+        test = unit["phase"][0] == 1
+        rewards, occupants = unit["occupant_reward"][0, test], unit["occupant"][0, test]
+        gains[shs] = hand_mean(rewards) - without
+        assert summary["reward_gain"]["2"][shs]["mean"] == pytest.approx(gains[shs], rel=SAME_SUM)
+        cells = {
+            letters[i]: hand_mean([r for r, o in zip(rewards, occupants, strict=True) if o == i])
+            - hand_mean(alone[i])
+            for i in range(2)
+        }
+        worst = min(cells, key=cells.get)
+        cell = summary["worst_occupant_cell"]["2"][shs]
+        assert (cell["occupant"], cell["seed"]) == (worst, 0)
+        assert cell["reward_difference"] == pytest.approx(cells[worst], rel=SAME_SUM)
+    assert gains["oracle_shs"] > 0  # the oracle helps: every share below is defined
+    for shs in ("poshs", "lstm"):
+        share = gains[shs] / gains["oracle_shs"]
+        assert summary["gain_share"]["2"][shs]["mean"] == pytest.approx(share, rel=SAME_SUM)
+
+
+# -- Table 2's gains on hand-made arrays -----------------------------------------------------
+
+# Two seeds (3 and 7), occupants a and b. Test rewards with an SHS, 4 episodes per seed, and who
+# was home; the same occupants alone, 2 episodes each (seed, occupant, episode).
+REWARD = np.array([[290.0, 288.0, 292.0, 286.0], [285.0, 289.0, 291.0, 287.0]])
+OCCUPANT = np.array([[0, 1, 0, 1], [1, 0, 1, 0]])
+ALONE = np.array([[[286.0, 288.0], [288.0, 288.0]], [[290.0, 290.0], [284.0, 286.0]]])
+# With the SHS: seed 3, a (290 + 292) / 2 = 291, b 287; seed 7, a (289 + 287) / 2 = 288, b 288.
+# Alone: seed 3, a 287, b 288; seed 7, a 290, b 285. Differences: seed 3 a +4, b −1; seed 7 a −2,
+# b +3: the worst cell is seed 7, occupant a, −2.
+
+
+def test_the_worst_occupant_cell_is_the_smallest_paired_difference():
+    cell = worst_occupant_cell(REWARD, OCCUPANT, ALONE, [3, 7], ("a", "b"))
+    assert cell == {"reward_difference": -2.0, "seed": 7, "occupant": "a"}  # exact: integers
+    flat = worst_occupant_cell(REWARD, OCCUPANT, ALONE.reshape(2, 4), [3, 7], ("a", "b"))
+    assert flat == cell  # occupant-major (seeds, n · episodes) reads the same
+
+
+def test_gains_and_shares_are_paired_by_seed():
+    rewards = {
+        "without_shs": np.array([286.0, 284.0]),
+        "poshs": np.array([289.0, 285.0]),
+        "lstm": np.array([286.0, 286.0]),
+        "oracle_shs": np.array([290.0, 286.0]),
+    }
+    gains = reward_gains(rewards)  # exact below: whole numbers, halves and quarters
+    assert {shs: g.tolist() for shs, g in gains.items()} == {
+        "poshs": [3.0, 1.0],
+        "lstm": [0.0, 2.0],
+        "oracle_shs": [4.0, 2.0],
+    }
+    shares = gain_shares(gains)
+    assert {shs: g.tolist() for shs, g in shares.items()} == {
+        "poshs": [0.75, 0.5],
+        "lstm": [0.0, 1.0],
+    }
+    # the mean of the seeds' shares, not the share of the mean gains (2 / 3 and 1 / 3)
+    assert interval_summary(shares["poshs"])["mean"] == 0.625
+    assert interval_summary(shares["lstm"])["mean"] == 0.5
+
+
+def test_no_share_without_the_oracle_or_where_it_gains_nothing():
+    rewards = {"without_shs": np.array([286.0, 284.0]), "poshs": np.array([289.0, 285.0])}
+    assert gain_shares(reward_gains(rewards)) == {}
+    assert reward_gains({"poshs": np.array([289.0, 285.0])}) == {}
+    rewards["oracle_shs"] = np.array([290.0, 284.0])  # no gain on the second seed
+    assert gain_shares(reward_gains(rewards)) == {}

@@ -11,6 +11,7 @@ import shutil
 import numpy as np
 import pytest
 
+from experiments import report
 from experiments.figures import grouped_bars_figure
 from experiments.intervals import format_interval
 from experiments.report import REPORT_NAME, TH_STEPS_FIGURE, write_report
@@ -33,8 +34,11 @@ PAPER_TABLE2 = {
 PAPER_PARAMETERS = {"lstm": 146256, "transformer": 193832, "poshs_5_occupants": 10125}
 SCORE_OFFSET, SCORE_HALF = 0.01, 0.03  # ours = paper + 0.01 ± 0.03: printed apart, not notable
 # Rewards: ours = paper + 0.5 ± 1.5, and without SHS 1 point below the paper so that every SHS
-# stays above it (the paper's LSTM and Transformer only tie it at N = 5).
+# stays above it (the paper's LSTM and Transformer only tie it at N = 5). The oracle SHS (not in
+# the paper) gets the most, and each SHS a share of its gain (POSHS 0.85, the network 0.75).
 REWARD_OFFSET, WITHOUT_SHS_OFFSET, REWARD_HALF = 0.5, -1.0, 1.5
+ORACLE_REWARD, ORACLE_HALF = 294.0, 0.5
+SHARES = {"poshs": 0.85, "network": 0.75}
 
 
 def interval(mean, half):
@@ -89,7 +93,7 @@ def exp_a_summary():
 
 def neural_summary(network, parameters):
     """Experiment B (``"lstm"``) or C (``"transformer"``) in the runners' format."""
-    shs = ("without_shs", "poshs", network)
+    shs = ("without_shs", "poshs", network, "oracle_shs")
     offsets = {"without_shs": WITHOUT_SHS_OFFSET, "poshs": REWARD_OFFSET, network: REWARD_OFFSET}
     return {
         "interval": INTERVAL_TEXT,
@@ -98,8 +102,18 @@ def neural_summary(network, parameters):
         network: near_paper(network),
         "poshs": near_paper("poshs"),
         "rewards": {
-            str(n): {s: interval(PAPER_TABLE2[s][i] + offsets[s], REWARD_HALF) for s in shs}
+            str(n): {
+                **{s: interval(PAPER_TABLE2[s][i] + offsets[s], REWARD_HALF) for s in shs[:3]},
+                "oracle_shs": interval(ORACLE_REWARD, ORACLE_HALF),
+            }
             for i, n in enumerate(OCCUPANTS)
+        },
+        "gain_share": {
+            str(n): {
+                "poshs": interval(SHARES["poshs"], 0.05),
+                network: interval(SHARES["network"], 0.05),
+            }
+            for n in OCCUPANTS
         },
         "th_steps": {
             str(n): {s: interval(6.0 + j + 0.1 * n, 0.4) for j, s in enumerate(shs)}
@@ -186,14 +200,67 @@ def test_table1_puts_every_method_beside_the_paper(tmp_path):
 
 def test_table2_and_th_steps_take_each_shs_from_its_experiment(tmp_path):
     text = report_of(tmp_path, **all_three())
+    table = section(text, "Table 2: mean occupant reward")
+    assert "| N | without SHS | POSHS | LSTM | Transformer | oracle SHS |" in table
+    assert (
+        "| 2 | 283.0 [281.5, 284.5] (paper 284) "
+        "| 291.5 [290.0, 293.0] (paper 291); share 0.85 [0.80, 0.90] "
+        "| 290.5 [289.0, 292.0] (paper 290); share 0.75 [0.70, 0.80] "
+        "| 293.5 [292.0, 295.0] (paper 293); share 0.75 [0.70, 0.80] "
+        "| 294.0 [293.5, 294.5] |"
+    ) in table
+    # exp_b gives without SHS 6.2, POSHS 7.2, LSTM 8.2, the oracle 9.2 at N = 2; exp_c the
+    # Transformer's 8.2
+    assert (
+        "| 2 | 6.2 [5.8, 6.6] | 7.2 [6.8, 7.6] | 8.2 [7.8, 8.6] | 8.2 [7.8, 8.6] | 9.2 [8.8, 9.6] |"
+    ) in section(text, "TH-setting steps (Fig. 4)")
+
+
+def test_the_oracle_comes_from_exp_b_and_each_share_from_its_own_experiment(tmp_path):
+    summaries = all_three()
+    exp_c = summaries["exp_c"]
+    exp_c["rewards"]["2"]["oracle_shs"] = interval(292.2, 0.1)
+    exp_c["gain_share"]["2"]["poshs"] = interval(0.44, 0.01)
+    exp_c["gain_share"]["2"]["transformer"] = interval(0.65, 0.05)
+    table = section(report_of(tmp_path, **summaries), "Table 2: mean occupant reward")
+    row = next(line for line in table if line.startswith("| 2 "))
+    assert row.endswith("(paper 293); share 0.65 [0.60, 0.70] | 294.0 [293.5, 294.5] |")
+    assert "share 0.85 [0.80, 0.90]" in row and "0.44" not in row and "292.2" not in row
+
+
+def test_summaries_from_before_the_oracle_leave_its_column_and_the_shares_empty(
+    tmp_path, monkeypatch
+):
+    """Old run folders: their summaries have no ``oracle_shs`` and no ``gain_share``."""
+    summaries = all_three()
+    for name in ("exp_b", "exp_c"):
+        del summaries[name]["gain_share"]
+        for block in ("rewards", "th_steps"):
+            for row in summaries[name][block].values():
+                del row["oracle_shs"]
+    drawn = []
+    monkeypatch.setattr(report, "save_figure", lambda figure, path: drawn.append(figure))
+    table = section(report_of(tmp_path, **summaries), "Table 2: mean occupant reward")
     assert (
         "| 2 | 283.0 [281.5, 284.5] (paper 284) | 291.5 [290.0, 293.0] (paper 291) "
-        "| 290.5 [289.0, 292.0] (paper 290) | 293.5 [292.0, 295.0] (paper 293) |"
-    ) in section(text, "Table 2: mean occupant reward")
-    # exp_b gives without SHS 6.2, POSHS 7.2, LSTM 8.2 at N = 2; exp_c the Transformer's 8.2
-    assert "| 2 | 6.2 [5.8, 6.6] | 7.2 [6.8, 7.6] | 8.2 [7.8, 8.6] | 8.2 [7.8, 8.6] |" in section(
-        text, "TH-setting steps (Fig. 4)"
-    )
+        "| 290.5 [289.0, 292.0] (paper 290) | 293.5 [292.0, 295.0] (paper 293) | — |"
+    ) in table
+    assert not any("share" in line for line in table if line.startswith("| "))
+    (figure,) = drawn
+    legend = [t.get_text() for t in figure.legends[0].get_texts()]
+    assert legend == ["without SHS", "POSHS", "LSTM", "Transformer"]
+
+
+def test_fig4_of_every_shs_draws_the_oracle_beside_the_others(tmp_path, monkeypatch):
+    drawn = []
+    monkeypatch.setattr(report, "save_figure", lambda figure, path: drawn.append(figure))
+    report_of(tmp_path, **all_three())
+    (figure,) = drawn
+    legend = [t.get_text() for t in figure.legends[0].get_texts()]
+    assert legend == ["without SHS", "POSHS", "LSTM", "Transformer", "oracle SHS"]
+    heights = [patch.get_height() for patch in figure.axes[0].patches]
+    # bars by SHS, then N: the oracle's last, 9 + 0.1 N; exact up to the float sum 9.0 + 0.1 N
+    np.testing.assert_allclose(heights[-4:], [9.2, 9.3, 9.4, 9.5], rtol=1e-15)
 
 
 def test_without_shs_and_poshs_come_from_exp_b_when_both_neural_runs_exist(tmp_path):
@@ -207,8 +274,9 @@ def test_without_shs_and_poshs_come_from_exp_b_when_both_neural_runs_exist(tmp_p
 def test_only_exp_c_fills_without_shs_poshs_and_the_transformer(tmp_path):
     text = report_of(tmp_path, exp_a=exp_a_summary(), exp_c=neural_summary("transformer", 190000))
     assert (
-        "| 2 | 283.0 [281.5, 284.5] (paper 284) | 291.5 [290.0, 293.0] (paper 291) "
-        "| — (paper 290) | 293.5 [292.0, 295.0] (paper 293) |"
+        "| 2 | 283.0 [281.5, 284.5] (paper 284) "
+        "| 291.5 [290.0, 293.0] (paper 291); share 0.85 [0.80, 0.90] | — (paper 290) "
+        "| 293.5 [292.0, 295.0] (paper 293); share 0.75 [0.70, 0.80] | 294.0 [293.5, 294.5] |"
     ) in text  # exp_c's paper block holds all of Table 2, so the LSTM's paper value shows
     assert "| 2 | 0.99 [0.96, 1.02] (paper 0.98) | — | 0.96 [0.93, 0.99] (paper 0.95) |" in text
     assert "Not found (their cells are empty): exp_b/summary.json." in text

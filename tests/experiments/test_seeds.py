@@ -22,12 +22,13 @@ def test_each_stream_is_derived_as_documented(seed):
     assert stream_seed("without_shs", seed) == 1000 * seed + 3
     assert key_bits(stream_key("poshs", seed)) == key_bits(jax.random.fold_in(root, 1))
     assert key_bits(stream_key("network", seed)) == key_bits(jax.random.fold_in(root, 2))
+    assert key_bits(stream_key("oracle_shs", seed)) == key_bits(jax.random.fold_in(root, 3))
 
 
 def test_the_streams_of_many_seeds_are_all_distinct():
     drawn = {}
     for stream, seed in itertools.product(STREAMS, SEEDS):
-        kind = stream_key if stream in ("poshs", "network") else stream_seed
+        kind = stream_key if stream in ("poshs", "network", "oracle_shs") else stream_seed
         value = kind(stream, seed)
         # what the consumer turns the stream into: its key, or key(seed) of an integer seed
         key = value if kind is stream_key else jax.random.key(value)
@@ -43,7 +44,9 @@ def test_stacked_keys_are_the_keys_of_each_seed():
 
 
 def test_a_stream_asked_for_the_wrong_kind_is_refused():
-    with pytest.raises(ValueError, match=r"stream='occupants': allowed \['network', 'poshs'\]"):
+    with pytest.raises(
+        ValueError, match=r"stream='occupants': allowed \['network', 'oracle_shs', 'poshs'\]"
+    ):
         stream_key("occupants", 0)
     with pytest.raises(ValueError, match=r"stream='poshs'"):
         stream_seed("poshs", 0)
