@@ -68,6 +68,7 @@ __all__ = [
     "HomeState",
     "Observation",
     "StepRecord",
+    "greedy_press",
     "home_params",
     "make_home",
     "pressable_buttons",
@@ -261,6 +262,19 @@ def _occupant_choice(home: HomeConfig, keys, q_activity, q_setting, t_index, h_i
     choice = epsilon_greedy(key_activity, q_activity, epsilon)
     pressable = pressable_buttons(home, t_index, h_index, learning)
     return choice, epsilon_greedy(key_setting, q_setting, epsilon, pressable)
+
+
+def greedy_press(home: HomeConfig, state: HomeState, params: HomeParams) -> jax.Array:
+    """The SHS action code of the button the frozen occupant of ``state`` would press next at
+    its TH (its greedy activity-level choice, then its TH option's), ``SHS_NONE`` when it would
+    ``continue`` or ``leave``: what an SHS that knew the occupant would press for it."""
+    tables, i, c, k = params.tables, state.occupant, state.clothing, state.activity
+    t_index, h_index = state.temperature_index, state.humidity_index
+    choice, th_action = _occupant_choice(
+        home, (None, None), tables.activity[i, c, k, state.progress[k], t_index, h_index],
+        tables.setting[i, c, k, t_index, h_index], t_index, h_index, 0.0, False,
+    )  # fmt: skip
+    return jnp.where(choice == SET_TH, th_action, SHS_NONE).astype(jnp.int32)
 
 
 def pressable_buttons(home: HomeConfig, t_index, h_index, learning: bool) -> jax.Array:

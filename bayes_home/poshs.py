@@ -19,9 +19,23 @@ Choices where the paper is silent (README):
 - With every pool slot in use, an episode declared new updates the closest entry instead.
 - Identification: the entry with the highest final belief, unless the rule declares the episode
   new (then −1).
-- When applied, the SHS acts only once its belief in one entry reaches ``belief_threshold``
-  (0.9), only with an action its Q-values are sure of (``action_margin``), and not after the
-  occupant has undone one of its moves in the episode.
+- Each entry also counts what its occupant pressed at each (activity, T, H): the episode's
+  presses are added to the entry it was matched to (or created), as its preferences are.
+- Acting (``acting = "expected_gain"``, the default): the SHS presses the button a with the
+  highest belief-weighted probability that the occupant presses it here,
+  p(a) = Σ_i b_t(i) P_i(a | activity, T, H), when p(a) exceeds the point where pressing it for
+  them pays (``bayes_home.shs.press_threshold``: 1/2 with the default saving 1 and cost 1);
+  else ``none``; ε-greedy in training. In shadow training 1 − P_i(a | o) is entry i's expected
+  SHS reward of a at o, so these are the immediate-reward (γ = 0) Q-tables, calibrated and not
+  scaled by the belief the entry had when it learned them. That scaling is why the paper's
+  Q_net cannot act at an episode's start: the belief is uniform there, so Q_i learned a margin
+  of about 1/N of the press probability (measured: gain share 0.10 at N = 2 with Q_net's
+  proposal and the gates, 0.69 with Q_net's proposal and this rule, 0.88 with this rule's own
+  proposal; README). When every plausible occupant would press a, it acts while the belief is
+  still split. ``acting = "gates"`` is the earlier rule: ε-greedy on Q_net, applied when the
+  belief in one entry ≥ ``belief_threshold`` and Q_net(a) − Q_net(none) ≥ ``action_margin``.
+  Either way the Q-tables learn (Algorithm 3), and the SHS stops for the rest of an episode
+  once the occupant undoes one of its moves.
 
 ``make_poshs(config, home)`` is the controller on the interface of ``bayes_home.shs``;
 ``run_poshs(key, ...)`` runs it through the protocol, jit-able, and ``jax.vmap`` runs many seeds.
@@ -46,7 +60,10 @@ from bayes_home.shs import (
     Step,
     action_margin_met,
     belief_gate,
+    episode_presses,
     episode_totals,
+    gain_expected,
+    press_probabilities,
     run_protocol,
 )
 from inference.estimators import moments_to_preferences, moving_average_update
@@ -86,6 +103,7 @@ class PoolState(NamedTuple):
     seen: jax.Array  # (capacity,) int32, episodes matched to the slot (the CRP counts)
     q: jax.Array  # (capacity, 3, nT, nH, 5)
     visits: jax.Array  # (capacity, 3, nT, nH, 5) int32, updates of each Q entry
+    presses: jax.Array  # (capacity, 3, nT, nH, 5) what the slot's occupant pressed where
 
 
 class EpisodeLog(NamedTuple):
@@ -130,6 +148,7 @@ def init_pool(config: PoshsConfig, home: HomeConfig) -> PoolState:
         seen=jnp.zeros(config.capacity, jnp.int32),
         q=jnp.zeros(table),
         visits=jnp.zeros(table, jnp.int32),
+        presses=jnp.zeros(table),
     )
 
 
@@ -198,6 +217,9 @@ def _act(
 ):
     here = (slice(None), obs.activity, obs.temperature_index, obs.humidity_index)
     belief = belief_probabilities(episode.belief)
+    if config.acting == "expected_gain":
+        probability = belief @ press_probabilities(pool.presses[here], config.press_prior)
+        return episode, _paying_press(key, probability, epsilon, config.press_threshold)
     q_net = belief @ pool.q[here]
     known = belief @ (pool.visits[here] > 0) > 0.5  # tried by the entries the belief trusts
     action = _epsilon_greedy(key, q_net, known, epsilon)
@@ -205,6 +227,19 @@ def _act(
         q_net, action, config.action_margin
     )
     return episode, Proposal(action, sure)
+
+
+def _paying_press(key, probability, epsilon, threshold) -> Proposal:
+    """ε-greedy on the expected gain: the button the occupant most probably presses if that
+    probability (5,) exceeds ``threshold``, else ``none``; with probability ε a random action,
+    which is not applied unless it pays too (in shadow training it is only scored)."""
+    key_explore, key_pick = jax.random.split(key)
+    buttons = probability.at[SHS_NONE].set(-1.0)
+    best = jnp.argmax(buttons)
+    greedy = jnp.where(buttons[best] > threshold, best, SHS_NONE)
+    random = jax.random.randint(key_pick, (), 0, N_SHS_ACTIONS)
+    action = jnp.where(jax.random.uniform(key_explore) < epsilon, random, greedy)
+    return Proposal(action, gain_expected(probability, action, threshold))
 
 
 def _observe(config: PoshsConfig, pool: PoolState, episode: PoshsEpisode, step: Step):
@@ -263,6 +298,7 @@ def _update_pool(config: PoshsConfig, pool: PoolState, verdict: _Novelty):
         seen=pool.seen.at[entry].add(1),
         q=pool.q.at[entry].set(jnp.where(add, 0.0, pool.q[entry])),
         visits=pool.visits.at[entry].set(jnp.where(add, 0, pool.visits[entry])),
+        presses=pool.presses.at[entry].set(jnp.where(add, 0.0, pool.presses[entry])),
     )
     return updated, entry
 
@@ -324,7 +360,10 @@ def _end_episode(config: PoshsConfig, key, pool: PoolState, episode: PoshsEpisod
         th_steps=totals.th_steps,
         shs_reward=totals.shs_reward,
     )
-    return (_learn(config, updated, played.steps, valid) if learning else pool), log
+    if not learning:
+        return pool, log
+    counted = updated.presses.at[entry].add(episode_presses(record, updated.presses.shape[1:]))
+    return _learn(config, updated._replace(presses=counted), played.steps, valid), log
 
 
 def _exploration(config: PoshsConfig, index, train_episodes: int):

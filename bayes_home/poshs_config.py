@@ -7,13 +7,15 @@ import math
 from dataclasses import dataclass, field
 
 from bayes_home.config import HomeConfig, reject
+from bayes_home.shs import PRESS_SAVING, WRONG_MOVE_COST, press_threshold
 from inference.filter import FilterConfig
 from inference.novelty import TAU_TWO_OCCUPANTS
 from models.preferences import REPRESENTATIONS
 
-__all__ = ["READINGS", "RULES", "PoshsConfig"]
+__all__ = ["ACTING_RULES", "READINGS", "RULES", "PoshsConfig"]
 
 RULES = ("jsd", "bayes")
+ACTING_RULES = ("expected_gain", "gates")
 READINGS = ("grid", "continuous")
 
 
@@ -39,16 +41,32 @@ class PoshsConfig:
     amplification: float = 1.0  # Algorithm 1's amplification factor [choice]
     combine: str = "mean"  # [choice] how per-activity divergences become one number
     shadow_training: bool = True  # SPEC §4 [choice]: training actions scored, not applied
-    # [choice] An applied SHS acts only when its belief in one entry is at least this; otherwise
-    # `none`. Acting on a split belief moves TH the way one occupant would, the other occupant
-    # (indifferent to humidity, content anywhere in its band) stays there, and its readings then
-    # look like someone else's. 0 = always act (the paper).
+    # [choice] How the SHS acts (``bayes_home.poshs``): "expected_gain" presses the button the
+    # occupant most probably presses (belief-weighted) when that probability exceeds
+    # ``press_threshold``; "gates" (the earlier rule) acts on Q_net when ``belief_threshold`` and
+    # ``action_margin`` below are met.
+    acting: str = "expected_gain"
+    # [choice] What pressing a button for the occupant saves them, and what a wrong press costs
+    # them (reward units; ``bayes_home.shs.PRESS_SAVING``, ``WRONG_MOVE_COST``): threshold 1/2.
+    press_saving: float = PRESS_SAVING
+    wrong_move_cost: float = WRONG_MOVE_COST
+    # [choice] Dirichlet prior weight of each entry's press probabilities at an (activity, T, H):
+    # 5 = one pseudo-press per action (Laplace's rule of succession), so a state needs 4 presses
+    # of a button and no other before pressing it pays ((4 + 1) / (4 + 5) > 1/2). With weight 1
+    # one press sufficed ((1 + 0.2) / 2): trained applied, the POSHS then pressed after a single
+    # sighting of an outfit and its early training episodes looked new (pool 10 instead of 6 in
+    # a 20-episode run; README).
+    press_prior: float = 5.0
+    # [choice] "gates": an applied SHS acts only when its belief in one entry is at least this;
+    # otherwise `none`. Acting on a split belief moves TH the way one occupant would, the other
+    # occupant (indifferent to humidity, content anywhere in its band) stays there, and its
+    # readings then look like someone else's (the paper's occupants). 0 = always act (the paper).
     belief_threshold: float = 0.9
-    # [choice] ... and only when its Q-values say the occupant is sure to press that button:
-    # Q_net(a) − Q_net(none) ≥ action_margin (``bayes_home.shs.action_margin_met``; 0.8 = the
-    # occupant presses it ≥ 90 % of the time). A move the occupant would not have made leaves it
-    # at a TH off its usual path, where a frozen occupant's policy is untrained (measured: seed 4,
-    # N = 4, one wrong decH → reward 8 instead of 281). −1 = no such check (the paper).
+    # [choice] "gates": ... and only when its Q-values say the occupant is sure to press that
+    # button: Q_net(a) − Q_net(none) ≥ action_margin (``bayes_home.shs.action_margin_met``;
+    # 0.8 = the occupant presses it ≥ 90 % of the time). A move the occupant would not have made
+    # leaves it at a TH off its usual path, where the paper's frozen occupant is untrained
+    # (measured: seed 4, N = 4, one wrong decH → reward 8 instead of 281). −1 = no such check.
     action_margin: float = 0.8
     # [choice] Once the occupant undoes an SHS move in an episode, the SHS stops acting in it:
     # an SHS sure of the wrong occupant would otherwise fight it until the timer.
@@ -91,6 +109,13 @@ class PoshsConfig:
             fail("belief_threshold", "a probability in [0, 1]")
         if not -1 <= self.action_margin <= 1:
             fail("action_margin", "a difference of probabilities in [−1, 1] (−1: no check)")
+        if self.acting not in ACTING_RULES:
+            fail("acting", f"one of {ACTING_RULES}")
+        for name in ("press_saving", "wrong_move_cost"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                fail(name, "a positive reward (occupant reward units)")
+        if not (math.isfinite(self.press_prior) and self.press_prior > 0):
+            fail("press_prior", "a positive prior weight")
         if not 0 <= self.moving_average <= 1:
             fail("moving_average", "a weight in [0, 1]")
         if self.readings not in READINGS:
@@ -102,6 +127,11 @@ class PoshsConfig:
             return self
         grid = home.grid.reading_grid()
         return dataclasses.replace(self, filter=dataclasses.replace(self.filter, grid=grid))
+
+    @property
+    def press_threshold(self) -> float:
+        """The press probability above which "expected_gain" applies an action."""
+        return press_threshold(self.press_saving, self.wrong_move_cost)
 
     @property
     def n_activities(self) -> int:

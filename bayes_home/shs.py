@@ -7,6 +7,8 @@ two NamedTuple states, configuration bound when it is built, in the style of bla
 - ``begin(state) -> episode``: its working memory at the start of an episode (e.g. a belief).
 - ``act(key, state, episode, observation, epsilon) -> (episode, Proposal)``: the action it would
   take now, and whether its own acting rules are sure enough to apply it ahead of the occupant.
+  (Only a yardstick that knows who is home, ``sees_home`` set, gets a :class:`HomeView` instead
+  of the observation: ``bayes_home.oracle_shs``.)
 - ``observe(state, episode, step) -> (episode, trace)``: what it learns from the step just taken
   (a :class:`Step`); ``trace`` (any pytree, possibly ``()``) is stacked over the episode.
 - ``end_episode(key, state, episode, played, learning) -> (state, log)``: at the end of an episode
@@ -19,8 +21,10 @@ occupant, the SHS applied; :func:`plan_protocol` gives its keys and who is home 
 :func:`run_episode` one of its episodes. When applied, a proposal is applied only if it is sure
 and the occupant has not undone one of the SHS's moves earlier in the episode (:func:`yields`).
 
-The acting rules every controller shares are written once, here: :func:`belief_gate`,
-:func:`action_margin_met`, :func:`press_share_met` and :func:`yields`.
+The acting rules every controller shares are written once, here: :func:`press_probabilities`
+and :func:`gain_expected` (act when the chance that the occupant would press the button makes
+pressing it for them pay: :func:`press_threshold`), the older gates :func:`belief_gate`,
+:func:`action_margin_met` and :func:`press_share_met`, and :func:`yields`.
 """
 
 from __future__ import annotations
@@ -33,10 +37,21 @@ import jax
 import jax.numpy as jnp
 
 from bayes_home.config import HomeConfig
-from bayes_home.home import SHS_NONE, HomeParams, Observation, StepRecord, make_home
+from bayes_home.home import (
+    SHS_ACTIONS,
+    SHS_NONE,
+    HomeParams,
+    HomeState,
+    Observation,
+    StepRecord,
+    make_home,
+)
 
 __all__ = [
+    "PRESS_SAVING",
+    "WRONG_MOVE_COST",
     "EpisodeTotals",
+    "HomeView",
     "Plan",
     "PlayedEpisode",
     "Proposal",
@@ -45,11 +60,15 @@ __all__ = [
     "Step",
     "action_margin_met",
     "belief_gate",
+    "episode_presses",
     "episode_totals",
+    "gain_expected",
     "no_exploration",
     "plan_protocol",
     "play_episode",
+    "press_probabilities",
     "press_share_met",
+    "press_threshold",
     "run_episode",
     "run_protocol",
     "undoes_shs_action",
@@ -58,12 +77,31 @@ __all__ = [
 ]
 
 
+N_SHS_ACTIONS = len(SHS_ACTIONS)
+# [choice] What pressing a button for the occupant saves them when they would have pressed it
+# (their effort, SPEC §3) and what it costs when they would not: their press to undo it or, if
+# they keep the TH, the discomfort they chose over that press (so at most a press by their own
+# values; the SHS acts first in a step, so the undo comes before any continue off their TH).
+# Reward units; :func:`press_threshold` of the two is 1/2.
+PRESS_SAVING = 1.0
+WRONG_MOVE_COST = 1.0
+
+
 class Proposal(NamedTuple):
     """What an SHS would do at a step: ``action`` (index into SHS_ACTIONS) and ``sure`` (bool),
     whether its acting rules allow applying it ahead of the occupant (ignored in shadow mode)."""
 
     action: jax.Array
     sure: jax.Array
+
+
+class HomeView(NamedTuple):
+    """What an SHS with ``sees_home`` set is shown at a step in place of the observation: the
+    home's hidden state (who is home, their clothing and progress) and the frozen occupants."""
+
+    observation: Observation
+    home_state: HomeState
+    home_params: HomeParams
 
 
 class Step(NamedTuple):
@@ -118,6 +156,8 @@ class Shs(NamedTuple):
     # then, so a controller that needs none sees the same keys as before it had this interface.
     random_init: bool = False
     random_learning: bool = False
+    # A yardstick, not a controller: ``act`` sees the home's hidden state (a HomeView).
+    sees_home: bool = False
 
 
 class ProtocolResult(NamedTuple):
@@ -128,6 +168,27 @@ class ProtocolResult(NamedTuple):
 
 
 # -- acting rules shared by every controller --------------------------------------------------
+
+
+def press_threshold(saving: float, wrong_move_cost: float) -> float:
+    """The press probability above which pressing a button for the occupant pays: pressed when
+    the occupant would have (probability p) it saves ``saving`` (their press, reward units);
+    pressed when they would not, it costs ``wrong_move_cost`` (their undo press and a step off
+    their TH). p · saving − (1 − p) · cost > 0 ⇔ p > cost / (saving + cost)."""
+    return wrong_move_cost / (saving + wrong_move_cost)
+
+
+def press_probabilities(counts, prior: float) -> jax.Array:
+    """P(the occupant presses each SHS action's button | this state) from counts (…, 5) of what
+    occupants pressed there (``none``: did not set TH), with a symmetric Dirichlet prior of total
+    weight ``prior`` (a state never seen gives 1/5 each)."""
+    return (counts + prior / N_SHS_ACTIONS) / (counts.sum(-1, keepdims=True) + prior)
+
+
+def gain_expected(probability, action, threshold) -> jax.Array:
+    """Whether applying ``action`` pays, its press probability (5,) above ``threshold``
+    (:func:`press_threshold`). ``none`` always passes."""
+    return (action == SHS_NONE) | (probability[action] > threshold)
 
 
 def belief_gate(belief, threshold) -> jax.Array:
@@ -166,6 +227,15 @@ def yields(overridden, action, occupant_action, yield_on_override: bool) -> jax.
     """Whether the SHS holds back for the rest of the episode: it did already, or the occupant
     just undid its move (e.g. SHS incT, occupant decT) and ``yield_on_override`` is set."""
     return overridden | (undoes_shs_action(action, occupant_action) & yield_on_override)
+
+
+def episode_presses(record: StepRecord, shape) -> jax.Array:
+    """What the occupant pressed (as an SHS action; ``none`` when not setting TH) at each
+    (activity, T, H) where it acted, counted over an episode's records (S,) into ``shape``
+    (3, nT, nH, 5)."""
+    pressed = jnp.where(record.occupant_action >= 2, record.occupant_action - 2, SHS_NONE)
+    here = (record.activity, record.temperature_index, record.humidity_index, pressed)
+    return jnp.zeros(shape).at[here].add(record.active)
 
 
 def episode_totals(record: StepRecord) -> EpisodeTotals:
@@ -237,7 +307,8 @@ def play_episode(shs: Shs, home: HomeConfig, applied: bool):
         def step(carry, key_step):
             home_state, observation, episode, overridden = carry
             key_act, key_env = jax.random.split(key_step)
-            episode, proposal = shs.act(key_act, state, episode, observation, epsilon)
+            seen = HomeView(observation, home_state, home_params) if shs.sees_home else observation
+            episode, proposal = shs.act(key_act, state, episode, seen, epsilon)
             action = proposal.action
             if applied:  # ahead of the occupant only when sure, and not after being overruled
                 action = jnp.where(proposal.sure & ~overridden, action, SHS_NONE)

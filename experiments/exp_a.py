@@ -31,7 +31,7 @@ from experiments.settings import (
     check_experiment,
     check_occupant_counts,
     check_threshold,
-    exp_a_poshs_config,
+    experiment_poshs_config,
     occupant_model_summary,
     read_experiment_toml,
     restricted_counts,
@@ -103,7 +103,7 @@ class ExpAConfig:
     occupant_model: str = "default"  # or "paper" (experiments.settings)
     clothing_spread: float | None = None  # clo; None = the occupant model's own
     # tau/representation set per cell; the humidity sd floor is half a grid step (exp_a.toml)
-    poshs: PoshsConfig = field(default_factory=exp_a_poshs_config)
+    poshs: PoshsConfig = field(default_factory=experiment_poshs_config)
     variants: tuple[Variant, ...] = (
         Variant("poshs", 0.25, "12d", (2, 3, 4, 5)),
         Variant("poshs_d050", 0.50, "12d", (2,)),

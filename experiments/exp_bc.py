@@ -46,10 +46,10 @@ from experiments.settings import (
     check_experiment,
     check_occupant_counts,
     check_threshold,
+    experiment_poshs_config,
     occupant_model_summary,
     read_experiment_toml,
     restricted_counts,
-    table2_poshs_config,
 )
 from inference.novelty import TAU_TWO_OCCUPANTS
 
@@ -95,7 +95,7 @@ class NeuralExperimentConfig:
     occupant_model: str = "default"  # or "paper" (experiments.settings)
     clothing_spread: float | None = None  # clo; None = the occupant model's own
     neural: NeuralShsConfig = field(default_factory=NeuralShsConfig)
-    poshs: PoshsConfig = field(default_factory=table2_poshs_config)
+    poshs: PoshsConfig = field(default_factory=experiment_poshs_config)
 
     def __post_init__(self) -> None:
         names = ("train_episodes", "test_episodes", "poshs_train_episodes", "workers")

@@ -43,9 +43,8 @@ __all__ = [
     "check_seeds",
     "check_threshold",
     "EXP_A_CAPACITY",
-    "TABLE2_STD_FLOOR",
-    "exp_a_poshs_config",
-    "table2_poshs_config",
+    "EXPERIMENT_SHADOW_TRAINING",
+    "experiment_poshs_config",
     "occupant_clothing_spread",
     "occupant_model_record",
     "occupant_model_summary",
@@ -63,19 +62,20 @@ _OCCUPANT_KEYS = ("occupant_model", "clothing_spread")  # the top-level keys eve
 # [choice] Experiment A's pool slots: one entry per occupant and outfit on the grid (15 at N = 5);
 # measured in configs/exp_a.toml.
 EXP_A_CAPACITY = 16
-# [choice] (°C, %RH) the floor of Table 2's continuous readings: half the 5 %RH step for humidity.
-TABLE2_STD_FLOOR = (0.5, 2.5)
+# [choice] The experiments' POSHS trains with its actions applied (SPEC §4 allows either), so it
+# learns its occupants' TH as they settle with it acting. Trained in shadow mode, its applied test
+# moves (e.g. a press everyone but one outfit makes, which that outfit then keeps) left readings
+# its entries had never seen: 14–24 % of Experiment A's N = 2 test episodes declared new (test
+# accuracy 0.84, the identification oracle's 1.00); trained applied, 1.00 (README, "Smart homes
+# that act").
+EXPERIMENT_SHADOW_TRAINING = False
 
 
-def exp_a_poshs_config() -> PoshsConfig:
-    """Experiment A's POSHS: readings on the home's grid, no floor, ``EXP_A_CAPACITY`` slots."""
-    return PoshsConfig(capacity=EXP_A_CAPACITY)
-
-
-def table2_poshs_config() -> PoshsConfig:
-    """The POSHS column of Experiments B and C (Table 2): continuous readings with the floor
-    the published tables were made with (configs/exp_b.toml)."""
-    return PoshsConfig(readings="continuous", filter=FilterConfig(std_floor=TABLE2_STD_FLOOR))
+def experiment_poshs_config() -> PoshsConfig:
+    """The POSHS of every experiment (Experiment A's table and Table 2's column): readings on
+    the home's grid, no floor, ``EXP_A_CAPACITY`` slots, trained with its actions applied
+    (``EXPERIMENT_SHADOW_TRAINING``)."""
+    return PoshsConfig(capacity=EXP_A_CAPACITY, shadow_training=EXPERIMENT_SHADOW_TRAINING)
 
 
 def poshs_config_from_table(table: dict[str, Any]) -> PoshsConfig:

@@ -32,6 +32,7 @@ an applied SHS yields for the rest of an episode once the occupant undoes one of
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -57,19 +58,26 @@ from bayes_home.baselines.networks import (
 from bayes_home.config import N_ACTIVITIES, HomeConfig, reject
 from bayes_home.home import SHS_NONE, HomeParams, Observation
 from bayes_home.shs import (
+    PRESS_SAVING,
+    WRONG_MOVE_COST,
     PlayedEpisode,
     Proposal,
     ProtocolResult,
     Shs,
     Step,
     action_margin_met,
+    episode_presses,
     episode_totals,
     press_share_met,
+    press_threshold,
     run_protocol,
 )
 from inference.novelty import EMBEDDING_SAMPLES, KS_ALPHA_LSTM, KS_ALPHA_TRANSFORMER, ks_rule
 
 __all__ = [
+    "ACTING_RULES",
+    "MARGIN_BIN",
+    "MARGIN_BINS",
     "NETWORKS",
     "EmbeddingPool",
     "NeuralEpisode",
@@ -77,7 +85,9 @@ __all__ = [
     "NeuralShsConfig",
     "NeuralState",
     "build_network",
+    "calibrated_press_probability",
     "identify_episode",
+    "margin_bin",
     "make_neural_shs",
     "run_neural_shs",
     "settled_features",
@@ -85,6 +95,9 @@ __all__ = [
 ]
 
 NETWORKS = {"lstm": LstmQNetwork, "transformer": TransformerQNetwork}
+ACTING_RULES = ("expected_gain", "gates")  # NeuralShsConfig.acting, as the POSHS's
+MARGIN_BIN = 0.1  # [choice] width of a calibration bin of Q(a) − Q(none)
+MARGIN_BINS = 30  # … from −1 to 2 (the networks' margins exceed 1: README)
 # SPEC §7: significance level of the KS test per network (paper: 0.18 LSTM, 0.11 Transformer).
 DEFAULT_ALPHA = {"lstm": KS_ALPHA_LSTM, "transformer": KS_ALPHA_TRANSFORMER}
 
@@ -105,15 +118,26 @@ class NeuralShsConfig:
     batch_episodes: int = 8  # [choice] episodes per update: the one just played + replayed ones
     updates_per_episode: int = 2  # [choice] Adam steps after each training episode
     shadow_training: bool = True  # SPEC §4 [choice]: training actions scored, not applied
-    # [choice] An applied SHS acts only when its Q-values say the occupant is sure to press the
-    # button: Q(a) − Q(none) ≥ action_margin (``bayes_home.shs.action_margin_met``), as the
-    # POSHS's; −1 = act on any greedy action (the paper).
+    # [choice] "gates": an applied SHS acts only when its Q-values say the occupant is sure to
+    # press the button: Q(a) − Q(none) ≥ action_margin (``bayes_home.shs.action_margin_met``),
+    # as the POSHS's; −1 = act on any greedy action (the paper).
     action_margin: float = 0.8
     # [choice] ... and only where the occupants pressed that button in at least this share of the
     # training steps at this (activity, T, H) (``bayes_home.shs.press_share_met``): counts, unlike
     # the network's Q-values, are calibrated (the POSHS's per-state Q-tables hold the same
     # knowledge). 0 = no such check.
     press_share: float = 0.9
+    # [choice] How an applied SHS acts: "expected_gain" (default) applies the network's action a
+    # when its calibrated probability that the occupant presses a exceeds the POSHS's threshold
+    # (``bayes_home.shs.press_threshold`` of ``press_saving`` and ``wrong_move_cost``: 1/2). The
+    # probability is the network's own: the share of its training proposals with about the same
+    # margin Q(a) − Q(none) (bins of ``MARGIN_BIN`` from −1 to 2) that the occupant's press
+    # matched, over the last ``calibration_memory`` training episodes or so (older ones decay).
+    # "gates": the earlier rule, ``action_margin`` and ``press_share`` below.
+    acting: str = "expected_gain"
+    press_saving: float = PRESS_SAVING
+    wrong_move_cost: float = WRONG_MOVE_COST
+    calibration_memory: float = 50.0
     yield_on_override: bool = True  # [choice] as the POSHS: stop acting once the occupant undoes
     test_epsilon: float = 0.0  # [choice] as the POSHS: the test measures the greedy SHS
 
@@ -136,6 +160,18 @@ class NeuralShsConfig:
                 fail(name, "a probability in [0, 1]")
         if not -1 <= self.action_margin <= 1:
             fail("action_margin", "a difference of probabilities in [−1, 1] (−1: no check)")
+        if self.acting not in ACTING_RULES:
+            fail("acting", f"one of {ACTING_RULES}")
+        for name in ("press_saving", "wrong_move_cost"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                fail(name, "a positive reward (occupant reward units)")
+        if not (math.isfinite(self.calibration_memory) and self.calibration_memory >= 1):
+            fail("calibration_memory", "a number of training episodes ≥ 1")
+
+    @property
+    def press_threshold(self) -> float:
+        """The calibrated press probability above which "expected_gain" applies an action."""
+        return press_threshold(self.press_saving, self.wrong_move_cost)
 
     @property
     def significance(self) -> float:
@@ -190,6 +226,9 @@ class NeuralState(NamedTuple):
     pool: EmbeddingPool
     memory: Memory  # the training episodes played so far
     presses: jax.Array  # (3, nT, nH, 5) what occupants pressed at each state in training
+    # (MARGIN_BINS, 2): per margin bin, the (decayed) training proposals whose button the
+    # occupant pressed, and all of them
+    calibration: jax.Array
     episodes: jax.Array  # int32, training episodes played (the next memory slot)
 
 
@@ -201,6 +240,8 @@ class NeuralEpisode(NamedTuple):
     last_occupant: jax.Array  # int32, the occupant's previous primitive
     last_shs: jax.Array  # int32, the SHS's previous action
     features: jax.Array  # (5,) the features the network read at this step
+    proposal: jax.Array  # int32, the action it proposed at this step
+    margin: jax.Array  # float32, Q(proposal) − Q(none) at this step
 
 
 def identify_episode(config: NeuralShsConfig, network, pool: EmbeddingPool, settled, valid):
@@ -249,6 +290,7 @@ def _init_state(config: NeuralShsConfig, home: HomeConfig, train_episodes: int, 
             done=jnp.zeros((train_episodes, length), bool),
         ),
         presses=jnp.zeros((N_ACTIVITIES, grid.n_temperatures, grid.n_humidities, N_SHS_ACTIONS)),
+        calibration=jnp.zeros((MARGIN_BINS, 2)),
         episodes=jnp.int32(0),
     )
 
@@ -265,18 +307,35 @@ def settled_features(home: HomeConfig, record) -> jax.Array:
     )  # fmt: skip
 
 
-def _episode_presses(record, shape) -> jax.Array:
-    """What the occupant pressed (as an SHS action; ``none`` when not setting TH) at each
-    (activity, T, H) where it acted, counted over the episode's records (S,)."""
-    pressed = jnp.where(record.occupant_action >= 2, record.occupant_action - 2, SHS_NONE)
-    here = (record.activity, record.temperature_index, record.humidity_index, pressed)
-    return jnp.zeros(shape).at[here].add(record.active)
-
-
 def _begin(state: NeuralState) -> NeuralEpisode:
     cache = state.train_state.online.init_cache()
     none = jnp.int32(SHS_NONE)
-    return NeuralEpisode(cache, jnp.int32(0), jnp.int32(0), none, jnp.zeros(N_FEATURES))
+    return NeuralEpisode(
+        cache, jnp.int32(0), jnp.int32(0), none, jnp.zeros(N_FEATURES), none, jnp.float32(0.0)
+    )
+
+
+def margin_bin(margin) -> jax.Array:
+    """The calibration bin (int32) of a margin Q(a) − Q(none): ``MARGIN_BIN`` wide from −1,
+    the ends open."""
+    return jnp.clip(jnp.floor((margin + 1.0) / MARGIN_BIN), 0, MARGIN_BINS - 1).astype(jnp.int32)
+
+
+def calibrated_press_probability(calibration, margin) -> jax.Array:
+    """P(the occupant presses the proposed button | its margin's bin): the bin's share of matched
+    training proposals, with one pseudo-proposal half matched (a bin never seen gives 1/2)."""
+    bins = margin_bin(margin)
+    return (calibration[bins, 0] + 0.5) / (calibration[bins, 1] + 1.0)
+
+
+def _calibration_counts(proposal, margin, record) -> jax.Array:
+    """(MARGIN_BINS, 2): an episode's proposals other than ``none`` per margin bin, and those
+    whose button the occupant pressed at that step."""
+    proposed = record.active & (proposal != SHS_NONE)
+    matched = proposed & (record.occupant_action == proposal + 2)
+    bins = margin_bin(margin)
+    counts = jnp.zeros((MARGIN_BINS, 2))
+    return counts.at[bins, 0].add(matched).at[bins, 1].add(proposed)
 
 
 def _act(config: NeuralShsConfig, home: HomeConfig, key, state: NeuralState,
@@ -290,10 +349,16 @@ def _act(config: NeuralShsConfig, home: HomeConfig, key, state: NeuralState,
     )  # fmt: skip
     cache, q_values = state.train_state.online.step(episode.cache, episode.position, x)
     action = epsilon_greedy(key, q_values, epsilon)
-    sure = action_margin_met(q_values, action, config.action_margin) & press_share_met(
-        state.presses, obs, action, config.press_share
-    )
-    return episode._replace(cache=cache, features=x), Proposal(action, sure)
+    margin = q_values[action] - q_values[SHS_NONE]
+    if config.acting == "gates":
+        sure = action_margin_met(q_values, action, config.action_margin) & press_share_met(
+            state.presses, obs, action, config.press_share
+        )
+    else:
+        probability = calibrated_press_probability(state.calibration, margin)
+        sure = (action == SHS_NONE) | (probability > config.press_threshold)
+    episode = episode._replace(cache=cache, features=x, proposal=action, margin=margin)
+    return episode, Proposal(action, sure)
 
 
 def _observe(state: NeuralState, episode: NeuralEpisode, step: Step):
@@ -302,7 +367,7 @@ def _observe(state: NeuralState, episode: NeuralEpisode, step: Step):
         last_occupant=step.record.occupant_action,
         last_shs=step.action,
     )
-    return episode, episode.features
+    return episode, (episode.features, episode.proposal, episode.margin)
 
 
 def _learn(config: NeuralShsConfig, key, state: NeuralState, episode: Batch):
@@ -335,11 +400,16 @@ def _end_episode(config: NeuralShsConfig, home: HomeConfig, key, state: NeuralSt
     decision = identify_episode(config, state.train_state.online, state.pool, settled, valid)
     entry, loss = jnp.int32(-1), jnp.float32(jnp.nan)  # the pool is frozen at test
     if learning:
-        presses = state.presses + _episode_presses(record, state.presses.shape)
+        features, proposal, margin = played.traces
+        presses = state.presses + episode_presses(record, state.presses.shape)
+        calibration = state.calibration * (1 - 1 / config.calibration_memory) + (
+            _calibration_counts(proposal, margin, record)
+        )
         pool, entry = store_episode(state.pool, decision, settled, valid)
         ends = record.active & ~jnp.roll(record.active, -1).at[-1].set(False)
-        batch = Batch(played.traces, steps.action, steps.shs_reward, record.active, ends)
-        state, losses = _learn(config, key, state._replace(pool=pool, presses=presses), batch)
+        batch = Batch(features, steps.action, steps.shs_reward, record.active, ends)
+        known = state._replace(pool=pool, presses=presses, calibration=calibration)
+        state, losses = _learn(config, key, known, batch)
         loss = losses.mean()
     log = NeuralEpisodeLog(
         phase=played.phase,

@@ -16,11 +16,14 @@ import pytest
 
 from bayes_home.baselines import LstmQNetwork, TransformerQNetwork
 from bayes_home.baselines.controller import (
+    MARGIN_BINS,
     EmbeddingPool,
     NeuralShsConfig,
     build_network,
+    calibrated_press_probability,
     identify_episode,
     make_neural_shs,
+    margin_bin,
     run_neural_shs,
     settled_features,
     store_episode,
@@ -45,9 +48,11 @@ STEP_ATOL = 1e-5
 
 def run_config(network: str, **overrides) -> NeuralShsConfig:
     """The end-to-end runs' SHS: small pool and updates (fast); at test, random actions gated by
-    a margin of 1 (act only if Q(a) − Q(none) ≥ 1) and presses seen at every step there."""
+    a margin of 1 (act only if Q(a) − Q(none) ≥ 1) and presses seen at every step there (the
+    earlier "gates" rule)."""
     settings = dict(
         network=network,
+        acting="gates",
         capacity=3,  # 2 occupants + one spare slot
         batch_episodes=2,
         updates_per_episode=1,
@@ -66,18 +71,20 @@ def _applied_play(config: NeuralShsConfig):
     return shs, jax.jit(play)
 
 
-def applied_player(config: NeuralShsConfig, network, presses):
+def applied_player(config: NeuralShsConfig, network, presses, calibration=None):
     """``play(keys, params, occupants, epsilon) -> (steps, features)``: applied episodes of the
-    SHS with ``network`` and the occupants' ``presses`` (3, nT, nH, 5), vmapped over (key,
-    occupant)."""
+    SHS with ``network``, the occupants' ``presses`` (3, nT, nH, 5) and, if given, the margin
+    ``calibration`` (MARGIN_BINS, 2), vmapped over (key, occupant)."""
     shs, play = _applied_play(config)
     state = shs.init(jax.random.key(0))
     state = state._replace(
         train_state=state.train_state._replace(online=network), presses=jnp.asarray(presses)
     )
+    if calibration is not None:
+        state = state._replace(calibration=jnp.asarray(calibration, jnp.float32))
 
     def run(keys, params, occupants, epsilon):
-        _, steps, features = play(keys, state, params, occupants, epsilon)
+        _, steps, (features, _, _) = play(keys, state, params, occupants, epsilon)
         return steps, features
 
     return run
@@ -400,6 +407,7 @@ def no_presses():
 def test_applied_shs_acts_only_when_the_q_margin_clears_the_threshold(params):
     config = NeuralShsConfig(
         network="transformer",
+        acting="gates",
         action_margin=GATE_MARGIN,
         yield_on_override=False,
         press_share=0.0,  # the Q-margin alone
@@ -420,7 +428,7 @@ def test_applied_shs_acts_only_when_the_q_margin_clears_the_threshold(params):
 
 
 def test_applied_shs_yields_once_the_occupant_undoes_a_move(params):
-    config = NeuralShsConfig(network="lstm", action_margin=-1.0, press_share=0.0)  # gates open
+    config = NeuralShsConfig(network="lstm", acting="gates", action_margin=-1.0, press_share=0.0)
     network = build_network(config, jax.random.key(6))
     occupants = jnp.arange(GATE_KEYS) % N_OCCUPANTS
     keys = jax.random.split(jax.random.key(SEED + 3), GATE_KEYS)
@@ -445,7 +453,9 @@ def test_applied_shs_yields_once_the_occupant_undoes_a_move(params):
 def test_applied_shs_needs_evidence_of_the_press_where_it_acts(params):
     # The margin test's setting, where the Q-margin alone lets moves through: without any
     # recorded press at a state, the press-share rule lets none through.
-    config = NeuralShsConfig(network="transformer", action_margin=GATE_MARGIN, press_share=0.55)
+    config = NeuralShsConfig(
+        network="transformer", acting="gates", action_margin=GATE_MARGIN, press_share=0.55
+    )
     network = build_network(config, jax.random.key(5))
     occupants = jnp.arange(GATE_KEYS) % N_OCCUPANTS
     keys = jax.random.split(jax.random.key(SEED + 2), GATE_KEYS)
@@ -454,6 +464,50 @@ def test_applied_shs_needs_evidence_of_the_press_where_it_acts(params):
     # Every button pressed equally often everywhere: no share reaches 0.55 either.
     steps, _ = applied_player(config, network, no_presses() + 1.0)(keys, params, occupants, 0.0)
     assert (np.asarray(steps.action) == SHS_NONE).all()
+
+
+def test_margin_bins_and_calibrated_probability_by_hand():
+    margins = jnp.array([-5.0, -1.0, -0.95, 0.0, 0.349, 1.99, 2.0, 7.0])
+    np.testing.assert_array_equal(margin_bin(margins), [0, 0, 0, 10, 13, 29, 29, 29])
+    calibration = np.zeros((MARGIN_BINS, 2), np.float32)
+    calibration[13] = (6.0, 8.0)  # 6 of 8 proposals with a margin in [0.3, 0.4) were pressed
+    got = calibrated_press_probability(jnp.asarray(calibration), jnp.array([0.35, 0.05]))
+    np.testing.assert_allclose(got, [6.5 / 9.0, 0.5], rtol=1e-6)  # a bin never seen: 1/2
+
+
+def test_expected_gain_applies_the_moves_its_calibration_says_pay(params):
+    """A hand-set calibration (bins of margins ≥ 0.3 pressed 9 times of 10, the others 1 of 10):
+    every applied step's action is the greedy one where its bin's probability > 1/2, else
+    ``none`` (recomputed from the network's Q-values outside the SHS)."""
+    config = NeuralShsConfig(network="transformer", yield_on_override=False)
+    network = build_network(config, jax.random.key(5))
+    calibration = np.tile(np.float32([1.0, 10.0]), (MARGIN_BINS, 1))
+    calibration[13:] = (9.0, 10.0)  # bins from margin 0.3 up
+    occupants = jnp.arange(GATE_KEYS) % N_OCCUPANTS
+    keys = jax.random.split(jax.random.key(SEED + 2), GATE_KEYS)
+    play = applied_player(config, network, no_presses(), calibration)
+    steps, features = play(keys, params, occupants, 0.0)
+    active, actions = np.asarray(steps.record.active), np.asarray(steps.action)
+    greedy, margin = greedy_margin(network, features)
+    proposed = active & (greedy != SHS_NONE)
+    # no margin so close to the edge at 0.3 that float32 stepping could fall on its other side
+    assert (np.abs(margin - 0.3)[proposed] > 10 * STEP_ATOL).all()
+    bins = np.clip(np.floor((margin + 1.0) / 0.1), 0, MARGIN_BINS - 1).astype(int)
+    probability = (calibration[bins, 0] + 0.5) / (calibration[bins, 1] + 1.0)
+    expected = np.where(probability > 0.5, greedy, SHS_NONE)
+    np.testing.assert_array_equal(actions[active], expected[active])
+    assert (probability[proposed] > 0.5).any() and (probability[proposed] < 0.5).any()
+
+
+def test_calibration_counts_the_training_proposals_the_occupant_matched(run):
+    """The final calibration holds at most one count per real training step, and matches only
+    where the occupant pressed a button."""
+    config, result, log = run
+    calibration = np.asarray(result.state.calibration)
+    training = log.phase == 0
+    assert (calibration[:, 0] <= calibration[:, 1] + 1e-5).all() and calibration.min() >= 0
+    assert 0 < calibration[:, 1].sum() <= HOME.max_steps * training.sum()
+    assert calibration[:, 0].sum() <= log.th_steps[training].sum()
 
 
 def test_press_counts_record_what_the_occupant_pressed(run):

@@ -39,6 +39,7 @@ SEED = 0
 GRID = HOME.grid
 N_T, N_H = GRID.n_temperatures, GRID.n_humidities
 DEC_T = SHS_ACTIONS.index("decT")
+INC_T = SHS_ACTIONS.index("incT")
 # Float32 running moments (Welford) against float64 numpy: agreement to ~1e-6 relative on values
 # of order 10-60, so 1e-4 absolute leaves room without hiding a wrong formula (errors ≥ 0.01).
 MOMENT_ATOL = 1e-4
@@ -74,11 +75,13 @@ def _episode_moments(log, floor=GRID_FLOOR):
     return counts, mean, std
 
 
-def _pool(mean, std, active, seen, q=None, visits=None):
-    """A hand-built pool of CONFIG's capacity; Q-tables default to zero, never visited."""
+def _pool(mean, std, active, seen, q=None, visits=None, presses=None):
+    """A hand-built pool of CONFIG's capacity; Q-tables default to zero, never visited, no
+    presses counted."""
     shape = (CONFIG.capacity, N_ACTIVITIES, N_T, N_H, 5)
     q = np.zeros(shape) if q is None else q
     visits = np.zeros(shape, np.int32) if visits is None else visits
+    presses = np.zeros(shape) if presses is None else presses
     return PoolState(
         mean=jnp.asarray(mean, jnp.float32),
         std=jnp.asarray(std, jnp.float32),
@@ -86,6 +89,7 @@ def _pool(mean, std, active, seen, q=None, visits=None):
         seen=jnp.asarray(seen, jnp.int32),
         q=jnp.asarray(q, jnp.float32),
         visits=jnp.asarray(visits, jnp.int32),
+        presses=jnp.asarray(presses, jnp.float32),
     )
 
 
@@ -370,7 +374,7 @@ def test_full_pool_updates_the_closest_entry_instead(shadow_episode, params, sol
 
 
 # ----------------------------------------------------------------------------------------------
-# The cautious applied SHS
+# The earlier cautious rule ("gates") of the applied SHS
 
 
 def _applied_episode(**overrides):
@@ -381,12 +385,12 @@ def _applied_episode(**overrides):
 @pytest.fixture(scope="module")
 def certain_only():
     """Applied SHS that acts only on a belief of exactly 1 and never yields."""
-    return _applied_episode(belief_threshold=1.0, yield_on_override=False)
+    return _applied_episode(acting="gates", belief_threshold=1.0, yield_on_override=False)
 
 
 @pytest.fixture(scope="module")
 def certain_yielding():
-    return _applied_episode(belief_threshold=1.0, yield_on_override=True)
+    return _applied_episode(acting="gates", belief_threshold=1.0, yield_on_override=True)
 
 
 def _decrease_temperature_pool(solo_moments, active):
@@ -463,6 +467,60 @@ def test_shs_yields_after_the_occupant_undoes_its_action(
 
 
 # ----------------------------------------------------------------------------------------------
+# The expected-gain rule (the default): act on the belief-weighted press probability
+
+
+@pytest.fixture(scope="module")
+def expected_gain():
+    """Applied SHS on the default rule that never yields (so every step's decision shows)."""
+    return _applied_episode(yield_on_override=False)
+
+
+def _pressing_pool(solo_moments, presses_of_entry, twin=False):
+    """Entries 0 and 1 (2 unused), each pressing its own button 10 times at every state (the
+    rest of its count on ``none``: never); ``twin`` gives entry 1 entry 0's preference so the
+    belief stays split."""
+    pool = _decrease_temperature_pool(solo_moments, [True, True, False])
+    presses = np.zeros((3, N_ACTIVITIES, N_T, N_H, 5), np.float32)
+    for entry, button in enumerate(presses_of_entry):
+        presses[entry, ..., button] = 10.0
+    pool = pool._replace(presses=jnp.asarray(presses))
+    if twin:
+        pool = pool._replace(
+            mean=pool.mean.at[1].set(pool.mean[0]), std=pool.std.at[1].set(pool.std[0])
+        )
+    return pool
+
+
+def test_every_entry_agreeing_acts_on_a_split_belief(expected_gain, params, solo):
+    pool = _pressing_pool(solo[2], [DEC_T, DEC_T], twin=True)
+    _, log = expected_gain(jax.random.key(SEED), pool, params, 0, 0.0)
+    np.testing.assert_allclose(np.asarray(log.belief)[:, :2], 0.5, atol=1e-6)  # split throughout
+    # P(decT) = (10 + 1) / (10 + 5) = 0.73 under both entries (press_prior 5): above 1/2.
+    assert np.all(np.asarray(log.shs_action) == DEC_T)
+
+
+def test_entries_that_disagree_under_a_split_belief_do_not_act(expected_gain, params, solo):
+    pool = _pressing_pool(solo[2], [DEC_T, INC_T], twin=True)
+    _, log = expected_gain(jax.random.key(SEED), pool, params, 0, 0.0)
+    # P(decT) = P(incT) = (11 + 1) / 2 / 15 = 0.4 ≤ 1/2: pressing either does not pay.
+    assert np.all(np.asarray(log.shs_action) == SHS_NONE)
+
+
+def test_the_entry_the_belief_settles_on_decides(expected_gain, params, solo):
+    pool = _pressing_pool(solo[2], [DEC_T, INC_T])  # entry 0 is occupant a's preference
+    _, log = expected_gain(jax.random.key(SEED), pool, params, 0, 0.0)
+    belief = _gating_belief(pool, log)
+    belief_in_a = np.concatenate([[0.5], np.asarray(log.belief)[:-1, 0]])
+    assert CONFIG.press_prior == 5.0  # one pseudo-press per action: (10 + 1) / 15, 1 / 15
+    p_dec = belief_in_a * 11 / 15 + (1 - belief_in_a) * 1 / 15
+    p_inc = belief_in_a * 1 / 15 + (1 - belief_in_a) * 11 / 15
+    expected = np.select([p_dec > 0.5, p_inc > 0.5], [DEC_T, INC_T], SHS_NONE)
+    np.testing.assert_array_equal(np.asarray(log.shs_action), expected)
+    assert (belief < 1.0).any() and (expected == DEC_T).any() and (expected == SHS_NONE).any()
+
+
+# ----------------------------------------------------------------------------------------------
 # run_poshs end to end
 
 
@@ -523,19 +581,32 @@ def test_shadow_training_leaves_the_occupants_trajectory_alone(result, params):
     )
 
 
-def test_applied_test_phase_acts_only_when_confident_and_yields(result):
-    log, _ = result
+def test_applied_test_phase_presses_only_what_pays_and_yields(result):
+    """Every test move is the button with the highest belief-weighted press probability under
+    the trained pool (recomputed here in NumPy), above 1/2; none after an undo."""
+    log, pool = result
+    known = np.unique(log.updated_entry[:TRAIN_EPISODES])
     start = np.zeros(CONFIG.capacity)
+    start[known] = 1.0 / len(known)
+    counts = np.asarray(pool.presses, np.float64)
+    probability = (counts + 1.0) / (counts.sum(-1, keepdims=True) + 5.0)  # press_prior 5
+    t_move, h_move = np.array([1, -1, 0, 0, 0]), np.array([0, 0, 1, -1, 0])
+    temperatures, humidities = np.asarray(HOME.grid.temperatures), np.asarray(HOME.grid.humidities)
+    checked = 0
     for episode in range(TRAIN_EPISODES, len(log.phase)):
-        known = np.unique(log.updated_entry[:TRAIN_EPISODES])
-        start[:] = 0.0
-        start[known] = 1.0 / len(known)
-        gate = np.concatenate([start[None], log.belief[episode][:-1]]).max(-1)
+        belief = np.concatenate([start[None], log.belief[episode][:-1]])
         action = log.shs_action[episode]
-        assert np.all(action[gate < CONFIG.belief_threshold] == SHS_NONE), episode
-        override = _overrides(log.shs_action[episode], log.occupant_action[episode])
+        for t in np.flatnonzero(action != SHS_NONE):
+            t_index = np.searchsorted(temperatures, log.temperature[episode, t]) - t_move[action[t]]
+            h_index = np.searchsorted(humidities, log.humidity[episode, t]) - h_move[action[t]]
+            k = log.activity[episode, t]
+            p = belief[t] @ probability[:, k, t_index, h_index]
+            assert p[action[t]] > 0.5 and action[t] == np.argmax(p[:SHS_NONE]), (episode, t)
+            checked += 1
+        override = _overrides(action, log.occupant_action[episode])
         if override.any():
             assert np.all(action[np.argmax(override) + 1 :] == SHS_NONE), episode
+    assert checked > 0  # the trained SHS acted at test
 
 
 def test_learn_at_test_false_keeps_the_trained_pool(result, shadow_episode, params):

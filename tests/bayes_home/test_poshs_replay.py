@@ -22,10 +22,13 @@ from models import Preferences
 from tests.bayes_home import reference_poshs as reference
 
 HOME = HomeConfig(max_steps=60)
+# The paper's occupants know only their own path: the expected-gain rule's moves leave them at a
+# TH they keep, so their test readings are few (README, "Smart homes that act"); the end-to-end
+# runs below act with the gated rule they were built for.
 CONFIGS = {
-    "12d_jsd": PoshsConfig(capacity=3),
-    "4d_jsd": PoshsConfig(capacity=3, representation="4d"),
-    "12d_bayes": PoshsConfig(capacity=3, rule="bayes"),
+    "12d_jsd": PoshsConfig(capacity=3, acting="gates"),
+    "4d_jsd": PoshsConfig(capacity=3, representation="4d", acting="gates"),
+    "12d_bayes": PoshsConfig(capacity=3, rule="bayes", acting="gates"),
 }
 REPLAYED_EPISODES = 8
 SEED = 0

@@ -18,8 +18,11 @@ from bayes_home.shs import (
     action_margin_met,
     belief_gate,
     episode_totals,
+    gain_expected,
     plan_protocol,
+    press_probabilities,
     press_share_met,
+    press_threshold,
     run_protocol,
     undoes_shs_action,
     who_is_home,
@@ -67,6 +70,27 @@ def test_press_share_counts_the_presses_at_the_observed_state():
     elsewhere = Observation(jnp.int32(0), jnp.int32(4), jnp.int32(2))  # nothing seen there
     assert not bool(press_share_met(presses, elsewhere, INC_T, 0.5))
     assert bool(press_share_met(presses, elsewhere, INC_T, 0.0))  # 0: no check
+
+
+@pytest.mark.parametrize("saving, cost", [(1.0, 1.0), (1.0, 2.0), (2.0, 1.0), (0.5, 3.0)])
+def test_press_threshold_is_where_the_expected_gain_turns_positive(saving, cost):
+    """Brute force over p: applying pays (p · saving − (1 − p) · cost > 0) exactly above it."""
+    threshold = press_threshold(saving, cost)
+    p = np.linspace(0.0, 1.0, 10001)
+    pays = p * saving - (1 - p) * cost > 0
+    assert np.all(p[pays] > threshold - 1e-12) and np.all(p[~pays] <= threshold + 1e-12)
+    probability = jnp.zeros(5).at[INC_T].set(threshold + 1e-3).at[DEC_T].set(threshold)
+    assert gain_expected(probability, INC_T, threshold)
+    assert not gain_expected(probability, DEC_T, threshold)  # at the threshold: no gain
+    assert gain_expected(probability, SHS_NONE, threshold)  # doing nothing is always allowed
+
+
+def test_press_probabilities_add_a_symmetric_dirichlet_prior():
+    counts = jnp.array([[3.0, 0.0, 0.0, 0.0, 1.0], [0.0] * 5])
+    got = np.asarray(press_probabilities(counts, 1.0))
+    np.testing.assert_allclose(got[0], np.array([3.2, 0.2, 0.2, 0.2, 1.2]) / 5.0, rtol=1e-6)
+    np.testing.assert_allclose(got[1], 0.2, rtol=1e-6)  # never seen: uniform
+    np.testing.assert_allclose(got.sum(-1), 1.0, rtol=1e-6)
 
 
 def test_undoes_shs_action_table():

@@ -232,15 +232,17 @@ def test_the_summary_is_recomputed_from_the_unit_arrays(tiny_bc_run):
     np.testing.assert_array_equal(summary["loss"]["2"]["mean"], expected_loss)
 
 
-def test_the_oracle_is_the_ceiling_of_every_controller_on_every_seed(tiny_bc_config, tiny_bc_run):
-    """The oracle of the POSHS unit (true TH distributions, exact posterior) against the POSHS and
-    the LSTM on the same seed's occupants: the ceiling in expectation, not on each finite sample,
-    so a controller may lead by luck by one test episode (1 / (N · episodes))."""
+def test_the_oracle_is_the_ceiling_of_the_poshs_on_every_seed(tiny_bc_config, tiny_bc_run):
+    """The oracle of the POSHS unit (true TH distributions, exact posterior) against the POSHS on
+    the same test episodes: the ceiling in expectation, not on each finite sample, so the POSHS
+    may lead by luck by one test episode (1 / (N · episodes)). Not against the LSTM: an applied
+    SHS shapes its own test episodes (where it moves TH the occupant settles), so the LSTM's are
+    other episodes."""
     out, _, _ = tiny_bc_run
     one_episode = 1 / (2 * tiny_bc_config.test_episodes)
     oracle_unit = unit_arrays(out / "exp_b", "poshs_n2")
     test = oracle_unit["phase"][0] == 1
-    for shs in ("poshs", "lstm"):
+    for shs in ("poshs",):
         unit = unit_arrays(out / "exp_b", f"{shs}_n2")
         shs_test = unit["phase"][0] == 1
         for s in range(unit["occupant"].shape[0]):
