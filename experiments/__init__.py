@@ -3,8 +3,9 @@
 - ``experiments.exp_a``: Experiment A, occupant identification (Table 1 POSHS, Figs. 2 and 3,
   new-occupant ROC), run by ``bayes-home reproduce exp-a``; its tables and figures in
   ``experiments.exp_a_outputs``.
-- ``experiments.exp_bc``: Experiments B (LSTM) and C (Transformer) beside the POSHS and no SHS
-  (Table 1 baseline columns, Table 2, Figs. 4 and 5), run by ``reproduce exp-b`` / ``exp-c``;
+- ``experiments.exp_bc``: Experiments B (LSTM) and C (Transformer) beside the POSHS, the oracle
+  SHS (``bayes_home.oracle_shs``) and no SHS (Table 1 baseline columns, Table 2 with gain
+  shares, Figs. 4 and 5), run by ``reproduce exp-b`` / ``exp-c``;
   their summary, tables and figures in ``experiments.exp_bc_outputs``.
 - ``experiments.poshs_cell``: the POSHS cell both use (run on every seed at once, scored).
 - ``experiments.runner``: what every experiment shares: units, resuming, progress, atomic

@@ -132,7 +132,8 @@ class NeuralShsConfig:
     # (``bayes_home.shs.press_threshold`` of ``press_saving`` and ``wrong_move_cost``: 1/2). The
     # probability is the network's own: the share of its training proposals with about the same
     # margin Q(a) − Q(none) (bins of ``MARGIN_BIN`` from −1 to 2) that the occupant's press
-    # matched, over the last ``calibration_memory`` training episodes or so (older ones decay).
+    # matched, over the last ``calibration_memory`` training episodes or so (older ones decay);
+    # trained applied, only the proposals it held back count (an applied move hides the press).
     # "gates": the earlier rule, ``action_margin`` and ``press_share`` below.
     acting: str = "expected_gain"
     press_saving: float = PRESS_SAVING
@@ -328,10 +329,15 @@ def calibrated_press_probability(calibration, margin) -> jax.Array:
     return (calibration[bins, 0] + 0.5) / (calibration[bins, 1] + 1.0)
 
 
-def _calibration_counts(proposal, margin, record) -> jax.Array:
+def _calibration_counts(proposal, margin, steps: Step) -> jax.Array:
     """(MARGIN_BINS, 2): an episode's proposals other than ``none`` per margin bin, and those
-    whose button the occupant pressed at that step."""
-    proposed = record.active & (proposal != SHS_NONE)
+    whose button the occupant pressed at that step. Only proposals that did not move TH count:
+    once a move is applied, what the occupant would have pressed is no longer seen."""
+    record = steps.record
+    moved = (record.temperature_index != steps.observation.temperature_index) | (
+        record.humidity_index != steps.observation.humidity_index
+    )
+    proposed = record.active & (proposal != SHS_NONE) & ~moved
     matched = proposed & (record.occupant_action == proposal + 2)
     bins = margin_bin(margin)
     counts = jnp.zeros((MARGIN_BINS, 2))
@@ -403,7 +409,7 @@ def _end_episode(config: NeuralShsConfig, home: HomeConfig, key, state: NeuralSt
         features, proposal, margin = played.traces
         presses = state.presses + episode_presses(record, state.presses.shape)
         calibration = state.calibration * (1 - 1 / config.calibration_memory) + (
-            _calibration_counts(proposal, margin, record)
+            _calibration_counts(proposal, margin, steps)
         )
         pool, entry = store_episode(state.pool, decision, settled, valid)
         ends = record.active & ~jnp.roll(record.active, -1).at[-1].set(False)

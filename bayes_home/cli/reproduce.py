@@ -36,17 +36,21 @@ Writes into OUT/exp_a/:
 _NEURAL_DESCRIPTION = """\
 Experiment {letter} of the paper (Section 5): the {title} baseline beside the POSHS. For every
 seed the occupants a … e are trained alone (or read from OUT/occupants/), then for N = 2, 3,
-4, 5: each occupant alone (50 episodes), the POSHS (Experiment A's protocol) and the {title}
-Q-network (175 training episodes in shadow mode, 50 test episodes per occupant with its action
-applied; the occupant identified by KS tests of the network's embeddings). All seeds of a cell
-run at once; two cells at a time.
+4, 5: each occupant alone (50 episodes), the oracle SHS (it knows who is home and presses what
+they would press next: the ceiling of Table 2), the POSHS (Experiment A's protocol) and the
+{title} Q-network (175 training episodes, 50 test episodes per occupant with its action
+applied; the occupant identified by KS tests of the network's embeddings). Every SHS applies a
+move when the chance that the occupant would press that button makes pressing it pay. All seeds
+of a cell run at once; two cells at a time.
 
 Writes into OUT/{folder}/:
   summary.json          every score as mean and 95% Student-t interval over seeds
   table1_{network}.csv{pad}Table 1 ({title}): accuracy and F1 per occupant and their
                         mean, the paper's beside
   table2_rewards.csv    Table 2: occupant reward (and TH-setting steps) without SHS, with the
-                        POSHS and with the {title}, paper beside
+                        oracle SHS, the POSHS and the {title}, paper beside; each SHS's
+                        gain over no SHS, its share of the oracle's gain, its worst
+                        (seed, occupant)
   fig4_th_steps.png     Fig. 4: TH-setting steps per test episode, per SHS and N
   fig5_loss.png         Fig. 5: the network's training loss per episode, per N
   run.json              resolved config, seeds, package versions, git revision

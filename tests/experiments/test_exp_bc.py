@@ -11,6 +11,7 @@ import pytest
 
 from bayes_home.baselines.controller import NeuralShsConfig
 from bayes_home.cli import main
+from experiments.acting_rules import FOLDER, RULES, acting_rules_experiment
 from experiments.exp_bc import (
     DEFAULT_CONFIGS,
     NeuralExperimentConfig,
@@ -23,6 +24,7 @@ from experiments.exp_bc_outputs import gain_shares, reward_gains, worst_occupant
 from experiments.intervals import format_interval, interval_summary
 from experiments.paper import PAPER_TABLE1, PAPER_TABLE2
 from experiments.report import write_report
+from experiments.runner import run_experiment
 from tests.experiments.hand_scores import SAME_SUM, hand_mean, hand_scores, unit_arrays
 
 TINY_TRAIN_EPISODES = 8  # network training episodes: enough to exercise learning and the pool
@@ -383,3 +385,45 @@ def test_no_share_without_the_oracle_or_where_it_gains_nothing():
     assert reward_gains({"poshs": np.array([289.0, 285.0])}) == {}
     rewards["oracle_shs"] = np.array([290.0, 284.0])  # no gain on the second seed
     assert gain_shares(reward_gains(rewards)) == {}
+
+
+# ----------------------------------------------------------------------------------------------
+# The acting-rules comparison (experiments.acting_rules) on the tiny Experiment B
+
+
+@pytest.fixture(scope="module")
+def acting_rules_run(tiny_bc_config, tiny_bc_run):
+    """(its folder, summary) of the acting-rules experiment beside the tiny Experiment B."""
+    out, _, _ = tiny_bc_run
+    config = dataclasses.replace(tiny_bc_config, workers=1)
+    summary = run_experiment(acting_rules_experiment(config), config, out, progress=False,
+                             echo=lambda line: None)  # fmt: skip
+    return out / FOLDER, summary
+
+
+def test_the_default_rule_is_table_2s_poshs_and_shares_are_recomputed(
+    tiny_bc_run, acting_rules_run
+):
+    """The default row's unit is Experiment B's POSHS cell, draw for draw; each rule's gain share
+    is recomputed by hand from the unit arrays (one seed: no interval, the share itself)."""
+    out, _, _ = tiny_bc_run
+    folder, summary = acting_rules_run
+    assert list(summary["rules"]) == list(RULES)
+    table2 = unit_arrays(out / "exp_b", "poshs_n2")
+    default = unit_arrays(folder, f"poshs_rule{list(RULES).index('expected gain (default)')}_n2")
+    for name in ("occupant", "phase", "occupant_reward", "th_steps", "predicted"):
+        np.testing.assert_array_equal(default[name], table2[name], err_msg=name)
+    test = table2["phase"][0] == 1
+    alone = hand_mean(unit_arrays(folder, "without_shs_n2")["occupant_reward"][0].ravel())
+    oracle_unit = unit_arrays(folder, "oracle_shs_n2")
+    oracle = hand_mean(oracle_unit["occupant_reward"][0, oracle_unit["phase"][0] == 1])
+    for index, rule in enumerate(RULES):
+        unit = unit_arrays(folder, f"poshs_rule{index}_n2")
+        reward = hand_mean(unit["occupant_reward"][0, test])
+        cell = summary["rules"][rule]["2"]
+        assert cell["reward"]["mean"] == pytest.approx(reward, abs=1e-9)
+        assert cell["gain_share"]["mean"] == pytest.approx((reward - alone) / (oracle - alone))
+    gated = unit_arrays(folder, "poshs_rule0_n2")
+    assert (gated["occupant_reward"] != default["occupant_reward"]).any()  # the rules differ
+    rows = list(csv.DictReader((folder / "acting_rules.csv").open()))
+    assert [row["rule"] for row in rows] == list(RULES)
