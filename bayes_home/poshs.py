@@ -239,7 +239,7 @@ def _paying_press(key, probability, epsilon, threshold) -> Proposal:
     greedy = jnp.where(buttons[best] > threshold, best, SHS_NONE)
     random = jax.random.randint(key_pick, (), 0, N_SHS_ACTIONS)
     action = jnp.where(jax.random.uniform(key_explore) < epsilon, random, greedy)
-    return Proposal(action, gain_expected(probability, action, threshold))
+    return Proposal(action, gain_expected(probability[action], action, threshold))
 
 
 def _observe(config: PoshsConfig, pool: PoolState, episode: PoshsEpisode, step: Step):

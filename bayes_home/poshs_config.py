@@ -7,15 +7,14 @@ import math
 from dataclasses import dataclass, field
 
 from bayes_home.config import HomeConfig, reject
-from bayes_home.shs import PRESS_SAVING, WRONG_MOVE_COST, press_threshold
+from bayes_home.shs import PRESS_SAVING, WRONG_MOVE_COST, check_acting, press_threshold
 from inference.filter import FilterConfig
 from inference.novelty import TAU_TWO_OCCUPANTS
 from models.preferences import REPRESENTATIONS
 
-__all__ = ["ACTING_RULES", "READINGS", "RULES", "PoshsConfig"]
+__all__ = ["READINGS", "RULES", "PoshsConfig"]
 
 RULES = ("jsd", "bayes")
-ACTING_RULES = ("expected_gain", "gates")
 READINGS = ("grid", "continuous")
 
 
@@ -109,11 +108,7 @@ class PoshsConfig:
             fail("belief_threshold", "a probability in [0, 1]")
         if not -1 <= self.action_margin <= 1:
             fail("action_margin", "a difference of probabilities in [−1, 1] (−1: no check)")
-        if self.acting not in ACTING_RULES:
-            fail("acting", f"one of {ACTING_RULES}")
-        for name in ("press_saving", "wrong_move_cost"):
-            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
-                fail(name, "a positive reward (occupant reward units)")
+        check_acting("poshs", self)
         if not (math.isfinite(self.press_prior) and self.press_prior > 0):
             fail("press_prior", "a positive prior weight")
         if not 0 <= self.moving_average <= 1:

@@ -30,13 +30,14 @@ pressing it for them pay: :func:`press_threshold`), the older gates :func:`belie
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from bayes_home.config import HomeConfig
+from bayes_home.config import HomeConfig, reject
 from bayes_home.home import (
     SHS_ACTIONS,
     SHS_NONE,
@@ -48,6 +49,7 @@ from bayes_home.home import (
 )
 
 __all__ = [
+    "ACTING_RULES",
     "PRESS_SAVING",
     "WRONG_MOVE_COST",
     "EpisodeTotals",
@@ -60,6 +62,7 @@ __all__ = [
     "Step",
     "action_margin_met",
     "belief_gate",
+    "check_acting",
     "episode_presses",
     "episode_totals",
     "gain_expected",
@@ -85,6 +88,10 @@ N_SHS_ACTIONS = len(SHS_ACTIONS)
 # Reward units; :func:`press_threshold` of the two is 1/2.
 PRESS_SAVING = 1.0
 WRONG_MOVE_COST = 1.0
+ACTING_RULES = (
+    "expected_gain",
+    "gates",
+)  # how an applied SHS decides (PoshsConfig, NeuralShsConfig)
 
 
 class Proposal(NamedTuple):
@@ -178,6 +185,17 @@ def press_threshold(saving: float, wrong_move_cost: float) -> float:
     return wrong_move_cost / (saving + wrong_move_cost)
 
 
+def check_acting(owner: str, config) -> None:
+    """The configs' one error (``bayes_home.config.reject``) unless ``config.acting`` is one of
+    ``ACTING_RULES`` and its ``press_saving`` and ``wrong_move_cost`` are positive rewards."""
+    if config.acting not in ACTING_RULES:
+        reject(owner, "acting", config.acting, f"one of {ACTING_RULES}")
+    for name in ("press_saving", "wrong_move_cost"):
+        value = getattr(config, name)
+        if not (math.isfinite(value) and value > 0):
+            reject(owner, name, value, "a positive reward (occupant reward units)")
+
+
 def press_probabilities(counts, prior: float) -> jax.Array:
     """P(the occupant presses each SHS action's button | this state) from counts (…, 5) of what
     occupants pressed there (``none``: did not set TH), with a symmetric Dirichlet prior of total
@@ -186,9 +204,9 @@ def press_probabilities(counts, prior: float) -> jax.Array:
 
 
 def gain_expected(probability, action, threshold) -> jax.Array:
-    """Whether applying ``action`` pays, its press probability (5,) above ``threshold``
-    (:func:`press_threshold`). ``none`` always passes."""
-    return (action == SHS_NONE) | (probability[action] > threshold)
+    """Whether applying ``action`` pays: ``probability``, the chance that the occupant presses its
+    button, above ``threshold`` (:func:`press_threshold`). ``none`` always passes."""
+    return (action == SHS_NONE) | (probability > threshold)
 
 
 def belief_gate(belief, threshold) -> jax.Array:

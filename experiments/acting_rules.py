@@ -32,7 +32,7 @@ from experiments.exp_bc_outputs import (
 from experiments.intervals import INTERVAL_TEXT, format_interval, interval_summary
 from experiments.poshs_cell import poshs_unit
 from experiments.runner import Experiment, run_experiment
-from experiments.scores import at_test
+from experiments.scores import at_test, mean_at_test
 
 __all__ = ["FOLDER", "RULES", "acting_rules_experiment", "main"]
 
@@ -83,11 +83,6 @@ def _accuracy(predicted, occupant) -> np.ndarray:
     return (predicted == occupant).mean(1)
 
 
-def _test_mean(values, phase) -> np.ndarray:
-    """Per seed, the mean over test episodes, in float64 (gains are small differences)."""
-    return at_test(values, phase).astype(np.float64).mean(1)
-
-
 def _summary(config: NeuralExperimentConfig, results: Mapping[str, Any]) -> dict[str, Any]:
     """Per N and rule: reward, TH steps, gain share, worst cell, accuracy and oracle accuracy."""
     summary: dict[str, Any] = {"interval": INTERVAL_TEXT, "seeds": config.seed_list, "rules": {}}
@@ -96,18 +91,18 @@ def _summary(config: NeuralExperimentConfig, results: Mapping[str, Any]) -> dict
         oracle = results[config.unit_name(ORACLE, n)]
         rewards = {
             WITHOUT_SHS: alone.occupant_reward.reshape(config.seeds, -1).astype(np.float64).mean(1),
-            ORACLE: _test_mean(oracle.occupant_reward, oracle.phase),
+            ORACLE: mean_at_test(oracle.occupant_reward, oracle.phase),
         }
         for rule in RULES:
             poshs = results[_unit_name(rule, n)]
-            rewards[rule] = _test_mean(poshs.occupant_reward, poshs.phase)
+            rewards[rule] = mean_at_test(poshs.occupant_reward, poshs.phase)
         shares = gain_shares(reward_gains(rewards))
         for rule in RULES:
             poshs = results[_unit_name(rule, n)]
             occupant = at_test(poshs.occupant, poshs.phase)
             summary["rules"].setdefault(rule, {})[str(n)] = {
                 "reward": interval_summary(rewards[rule]),
-                "th_steps": interval_summary(_test_mean(poshs.th_steps, poshs.phase)),
+                "th_steps": interval_summary(mean_at_test(poshs.th_steps, poshs.phase)),
                 "gain_share": interval_summary(shares[rule]) if rule in shares else None,
                 "worst_occupant_cell": worst_occupant_cell(
                     at_test(poshs.occupant_reward, poshs.phase),
@@ -124,7 +119,7 @@ def _summary(config: NeuralExperimentConfig, results: Mapping[str, Any]) -> dict
         summary.setdefault(WITHOUT_SHS, {})[str(n)] = interval_summary(rewards[WITHOUT_SHS])
         summary.setdefault(ORACLE, {})[str(n)] = {
             "reward": interval_summary(rewards[ORACLE]),
-            "th_steps": interval_summary(_test_mean(oracle.th_steps, oracle.phase)),
+            "th_steps": interval_summary(mean_at_test(oracle.th_steps, oracle.phase)),
         }
     return summary
 

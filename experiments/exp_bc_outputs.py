@@ -32,7 +32,7 @@ from experiments.intervals import (
     interval_summary,
 )
 from experiments.paper import PAPER_PARAMETERS, PAPER_TABLE1, PAPER_TABLE2, table1_cells
-from experiments.scores import at_test, shs_identification_cell
+from experiments.scores import at_test, mean_at_test, shs_identification_cell
 
 if TYPE_CHECKING:
     from experiments.exp_bc import NeuralExperimentConfig
@@ -76,7 +76,7 @@ def _test_means(
     for kind, key in _shs_cells(config):
         result = _result(config, results, kind, n)
         if result is not None:
-            values[key] = _float64(at_test(getattr(result, field_name), result.phase)).mean(1)
+            values[key] = mean_at_test(getattr(result, field_name), result.phase)
     return values
 
 

@@ -32,6 +32,7 @@ __all__ = [
     "scores_per_seed",
     "shs_identification_cell",
     "at_test",
+    "mean_at_test",
 ]
 
 
@@ -50,6 +51,12 @@ class IdentificationResult(Protocol):
 def at_test(values: np.ndarray, phase: np.ndarray) -> np.ndarray:
     """The test episodes' values, (seeds, test E) (the phases are the same for every seed)."""
     return values[:, phase[0] == 1]
+
+
+def mean_at_test(values: np.ndarray, phase: np.ndarray) -> np.ndarray:
+    """Per seed, the mean of ``values`` over the test episodes, in float64 (a gain is a small
+    difference of two such means)."""
+    return np.asarray(at_test(values, phase), np.float64).mean(1)
 
 
 def map_training_entries(

@@ -66,8 +66,10 @@ from bayes_home.shs import (
     Shs,
     Step,
     action_margin_met,
+    check_acting,
     episode_presses,
     episode_totals,
+    gain_expected,
     press_share_met,
     press_threshold,
     run_protocol,
@@ -75,7 +77,6 @@ from bayes_home.shs import (
 from inference.novelty import EMBEDDING_SAMPLES, KS_ALPHA_LSTM, KS_ALPHA_TRANSFORMER, ks_rule
 
 __all__ = [
-    "ACTING_RULES",
     "MARGIN_BIN",
     "MARGIN_BINS",
     "NETWORKS",
@@ -95,7 +96,6 @@ __all__ = [
 ]
 
 NETWORKS = {"lstm": LstmQNetwork, "transformer": TransformerQNetwork}
-ACTING_RULES = ("expected_gain", "gates")  # NeuralShsConfig.acting, as the POSHS's
 MARGIN_BIN = 0.1  # [choice] width of a calibration bin of Q(a) − Q(none)
 MARGIN_BINS = 30  # … from −1 to 2 (the networks' margins exceed 1: README)
 # SPEC §7: significance level of the KS test per network (paper: 0.18 LSTM, 0.11 Transformer).
@@ -161,11 +161,7 @@ class NeuralShsConfig:
                 fail(name, "a probability in [0, 1]")
         if not -1 <= self.action_margin <= 1:
             fail("action_margin", "a difference of probabilities in [−1, 1] (−1: no check)")
-        if self.acting not in ACTING_RULES:
-            fail("acting", f"one of {ACTING_RULES}")
-        for name in ("press_saving", "wrong_move_cost"):
-            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
-                fail(name, "a positive reward (occupant reward units)")
+        check_acting("neural", self)
         if not (math.isfinite(self.calibration_memory) and self.calibration_memory >= 1):
             fail("calibration_memory", "a number of training episodes ≥ 1")
 
@@ -362,7 +358,7 @@ def _act(config: NeuralShsConfig, home: HomeConfig, key, state: NeuralState,
         )
     else:
         probability = calibrated_press_probability(state.calibration, margin)
-        sure = (action == SHS_NONE) | (probability > config.press_threshold)
+        sure = gain_expected(probability, action, config.press_threshold)
     episode = episode._replace(cache=cache, features=x, proposal=action, margin=margin)
     return episode, Proposal(action, sure)
 

@@ -186,6 +186,10 @@ def test_lstm_step_embeddings_repeat_over_masked_steps(networks, rng):
         ("action_margin", 1.5),
         ("press_share", -0.1),
         ("test_epsilon", -0.1),
+        ("acting", "always"),
+        ("press_saving", -1.0),
+        ("wrong_move_cost", float("inf")),
+        ("calibration_memory", 0.5),
     ],
 )
 def test_config_errors_name_the_field_and_value(name, value):
@@ -505,6 +509,7 @@ def test_calibration_counts_the_training_proposals_the_occupant_matched(run):
     config, result, log = run
     calibration = np.asarray(result.state.calibration)
     training = log.phase == 0
+    # matches and tries decay by the same float32 factor: their order holds to a few ulps of ≤ 50
     assert (calibration[:, 0] <= calibration[:, 1] + 1e-5).all() and calibration.min() >= 0
     assert 0 < calibration[:, 1].sum() <= HOME.max_steps * training.sum()
     assert calibration[:, 0].sum() <= log.th_steps[training].sum()

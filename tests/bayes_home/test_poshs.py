@@ -244,6 +244,10 @@ def test_init_pool_is_empty(representation, n_activities):
         ("belief_threshold", 1.01),
         ("action_margin", -1.1),
         ("moving_average", 2.0),
+        ("acting", "always"),
+        ("press_saving", 0.0),
+        ("wrong_move_cost", float("nan")),
+        ("press_prior", -1.0),
     ],
 )
 def test_config_errors_name_the_field_and_value(name, value):
@@ -495,7 +499,8 @@ def _pressing_pool(solo_moments, presses_of_entry, twin=False):
 def test_every_entry_agreeing_acts_on_a_split_belief(expected_gain, params, solo):
     pool = _pressing_pool(solo[2], [DEC_T, DEC_T], twin=True)
     _, log = expected_gain(jax.random.key(SEED), pool, params, 0, 0.0)
-    np.testing.assert_allclose(np.asarray(log.belief)[:, :2], 0.5, atol=1e-6)  # split throughout
+    # twin entries score every reading alike: 1/2 each, up to float32 normalisation
+    np.testing.assert_allclose(np.asarray(log.belief)[:, :2], 0.5, atol=1e-6)
     # P(decT) = (10 + 1) / (10 + 5) = 0.73 under both entries (press_prior 5): above 1/2.
     assert np.all(np.asarray(log.shs_action) == DEC_T)
 

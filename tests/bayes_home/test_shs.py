@@ -79,10 +79,9 @@ def test_press_threshold_is_where_the_expected_gain_turns_positive(saving, cost)
     p = np.linspace(0.0, 1.0, 10001)
     pays = p * saving - (1 - p) * cost > 0
     assert np.all(p[pays] > threshold - 1e-12) and np.all(p[~pays] <= threshold + 1e-12)
-    probability = jnp.zeros(5).at[INC_T].set(threshold + 1e-3).at[DEC_T].set(threshold)
-    assert gain_expected(probability, INC_T, threshold)
-    assert not gain_expected(probability, DEC_T, threshold)  # at the threshold: no gain
-    assert gain_expected(probability, SHS_NONE, threshold)  # doing nothing is always allowed
+    assert gain_expected(threshold + 1e-3, INC_T, threshold)
+    assert not gain_expected(threshold, DEC_T, threshold)  # at the threshold: no gain
+    assert gain_expected(0.0, SHS_NONE, threshold)  # doing nothing is always allowed
 
 
 def test_press_probabilities_add_a_symmetric_dirichlet_prior():
