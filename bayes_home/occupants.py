@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import io
 import json
 import zipfile
@@ -39,6 +40,7 @@ from inference.files import atomic_write
 __all__ = [
     "EpisodeMetrics",
     "TrainedOccupants",
+    "cached_occupants",
     "episode_metrics",
     "load_occupants",
     "make_batched_rollout",
@@ -326,6 +328,25 @@ def load_occupants(path: str | Path, expected: SimulationConfig | None = None) -
     return TrainedOccupants(
         config=config, seed=meta["seed"], tables=tables, training_metrics=metrics
     )
+
+
+def cached_occupants(seed: int, config: SimulationConfig, folder: str | Path) -> TrainedOccupants:
+    """The occupants of ``config`` trained from ``seed``, read from ``folder`` when trained before.
+
+    The file name holds the seed and a digest of the config (``occupants_seed0_<12 hex>.npz``), so
+    every setting has its own file; a file whose stored config or seed differs is trained again
+    and overwritten. Training writes the file (and ``folder``) atomically.
+    """
+    digest = hashlib.sha256(json.dumps(config.to_dict(), sort_keys=True).encode()).hexdigest()
+    path = Path(folder) / f"occupants_seed{seed}_{digest[:12]}.npz"
+    if path.exists():
+        stored = load_occupants(path)
+        if stored.config == config and stored.seed == seed:
+            return stored
+    trained = train_occupants(seed, config)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_occupants(path, trained)
+    return trained
 
 
 def _flatten(values, prefix: str = "") -> dict[str, object]:

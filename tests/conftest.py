@@ -49,6 +49,17 @@ def pytest_xdist_make_scheduler(config, log):
     return SharedCompilationScheduling(config, log)
 
 
+def pytest_collection_modifyitems(config, items):
+    """Checks marked ``slow`` run only when ``-m`` names them (``make test-slow``), so that
+    ``-m "not notebook"`` alone still leaves them out; they are reported as deselected."""
+    if "slow" in (config.getoption("markexpr") or ""):
+        return
+    slow = [item for item in items if item.get_closest_marker("slow")]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if not item.get_closest_marker("slow")]
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     """A seeded NumPy generator, fresh for every test."""

@@ -14,6 +14,7 @@ from bayes_home.config import N_ACTIVITIES, OccupantSpec, SimulationConfig, Trai
 from bayes_home.home import SHS_NONE, StepRecord, home_params
 from bayes_home.occupants import (
     _disturbance,
+    cached_occupants,
     episode_metrics,
     learner_tables,
     load_occupants,
@@ -243,6 +244,20 @@ def test_save_load_round_trip(tmp_path, small_trained, small_config):
     for got, want in zip(loaded.training_metrics, small_trained.training_metrics, strict=True):
         np.testing.assert_array_equal(got, want)
     assert isinstance(loaded.tables.root, jax.Array)
+
+
+def test_cached_occupants_train_once_per_seed_and_config(tmp_path, small_trained, small_config):
+    seed = small_trained.seed
+    first = cached_occupants(seed, small_config, tmp_path / "cache")
+    assert same_tables(first, small_trained)  # training from the seed, as train_occupants does
+    (saved,) = (tmp_path / "cache").iterdir()
+    assert saved.name.startswith(f"occupants_seed{seed}_")
+    stamp = saved.stat().st_mtime_ns
+    again = cached_occupants(seed, small_config, tmp_path / "cache")
+    assert saved.stat().st_mtime_ns == stamp  # read, not trained and written again
+    assert same_tables(again, small_trained) and again.config == small_config
+    cached_occupants(seed + 1, small_config, tmp_path / "cache")
+    assert len(list((tmp_path / "cache").iterdir())) == 2  # another seed, another file
 
 
 def test_load_with_another_expected_config_fails(tmp_path, small_trained, small_config):
