@@ -53,6 +53,7 @@ __all__ = [
     "config_differences",
     "schedule",
     "train_occupants",
+    "training_disturbance",
 ]
 
 
@@ -130,7 +131,7 @@ def make_train_chunk(config: SimulationConfig) -> Callable:
 
             def run_step(carry, key_step):
                 state, tables = carry
-                key_step, push = _disturbance(key_step, training.disturbance_rate)
+                key_step, push = training_disturbance(key_step, training.disturbance_rate)
                 state, tables, record, experience = env.transition(
                     key_step, state, push, params._replace(tables=tables), epsilon, alpha, True
                 )
@@ -190,7 +191,7 @@ def occupant_tables(tables: OccupantTables) -> OccupantTables:
     return jax.tree.map(lambda table: table[:, :, 0, 0], tables)
 
 
-def _disturbance(key, rate: float):
+def training_disturbance(key, rate: float):
     """``(key, shs_action)``: with probability ``rate`` a random TH push (incT, decT, incH or
     decH) applied before the learner acts, as an SHS might; none at rate 0 (no key is split)."""
     if rate == 0:

@@ -29,6 +29,7 @@ __all__ = [
     "comfort_distance",
     "comfort_target",
     "epsilon_greedy",
+    "felt_comfort_tables",
     "initial_tables",
     "learn",
 ]
@@ -97,7 +98,7 @@ def _remaining_value(rewards: np.ndarray, discount: float) -> np.ndarray:
     return value[..., :-1]
 
 
-def _felt_comfort_tables(training: TrainingConfig, pmv: np.ndarray, penalty: np.ndarray):
+def felt_comfort_tables(training: TrainingConfig, pmv: np.ndarray, penalty: np.ndarray):
     """Activity-level and TH-option start values of occupants who feel their own comfort.
 
     ``pmv``, ``penalty`` (n, C, 3, nT, nH). ``continue`` starts from the value of staying at
@@ -154,7 +155,7 @@ def initial_tables(
 
     [choice] With ``training.felt_comfort_start`` (and ``comfort`` = (pmv, penalty), each
     (n, C, 3, nT, nH)) the occupant starts knowing how comfortable each TH feels, as a person
-    does: see ``_felt_comfort_tables``. It then acts sensibly from TH it never met in training.
+    does: see ``felt_comfort_tables``. It then acts sensibly from TH it never met in training.
     """
     n_t, n_h = home.grid.n_temperatures, home.grid.n_humidities
     lead = (n_occupants, clothing_levels)
@@ -163,7 +164,7 @@ def initial_tables(
     if training.felt_comfort_start:
         if comfort is None:
             raise ValueError("training.felt_comfort_start needs the occupants' comfort tables")
-        activity, setting = _felt_comfort_tables(training, *comfort)
+        activity, setting = felt_comfort_tables(training, *comfort)
         return OccupantTables(root, jnp.asarray(activity), jnp.asarray(setting))
     activity = np.zeros((N_ACTIVITIES, ACTIVITY_LENGTH, 3), np.float32)
     if training.optimistic_start:

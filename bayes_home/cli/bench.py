@@ -68,7 +68,8 @@ def _live_step_ns(run_s: float, live_steps) -> float:
     return run_s * 1e9 / max(int(live_steps), 1)
 
 
-def _frozen(homes: int, repeats: int) -> dict:
+def frozen_throughput(homes: int, repeats: int) -> dict:
+    """Frozen (greedy) rollouts of ``homes`` homes at once: episodes/s, ns per home-step."""
     import jax
     import jax.numpy as jnp
 
@@ -109,7 +110,8 @@ def _one_outfit_learners(homes: int):
     return config, params, tables
 
 
-def _training(homes: int, repeats: int) -> dict:
+def training_throughput(homes: int, repeats: int) -> dict:
+    """Occupant training with ``homes`` learners at once: episodes/s, ns per home-step."""
     import jax
 
     from bayes_home.occupants import learner_tables, make_train_chunk
@@ -174,7 +176,7 @@ def _numpy_reference(repeats: int, episodes: int = 20) -> dict:
     }
 
 
-def _belief_filter(homes: int, repeats: int, grid: bool = False) -> dict:
+def filter_throughput(homes: int, repeats: int, grid: bool = False) -> dict:
     """Plug-in filter updates per second; ``grid``: readings on the home's grid (the POSHS's
     default, a table lookup per reading) instead of continuous ones (Gaussian densities)."""
     import jax
@@ -234,11 +236,11 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--repeats, --homes and --filter-homes must be whole numbers ≥ 1")
     results = {"frozen": [], "training": [], "belief_filter": None, "numpy_one_home": None}
     for homes in args.homes:
-        results["frozen"].append(_frozen(homes, args.repeats))
+        results["frozen"].append(frozen_throughput(homes, args.repeats))
         if not args.skip_training:
-            results["training"].append(_training(homes, args.repeats))
-    results["belief_filter"] = _belief_filter(args.filter_homes, args.repeats)
-    results["belief_filter_grid"] = _belief_filter(args.filter_homes, args.repeats, grid=True)
+            results["training"].append(training_throughput(homes, args.repeats))
+    results["belief_filter"] = filter_throughput(args.filter_homes, args.repeats)
+    results["belief_filter_grid"] = filter_throughput(args.filter_homes, args.repeats, grid=True)
     results["numpy_one_home"] = _numpy_reference(args.repeats)
     if not args.skip_devices:
         from bayes_home.devices import device_speedup

@@ -322,7 +322,7 @@ def _run(runner, config, args: argparse.Namespace) -> int:
         args.out,
         resume=args.resume,
         progress=not args.no_progress,
-        command=_command_line(args),
+        command=command_line(args),
     )
     return 0
 
@@ -393,7 +393,7 @@ def run_all_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def _command_line(args: argparse.Namespace) -> list[str]:
+def command_line(args: argparse.Namespace) -> list[str]:
     """The command as the user could type it again (for the run record)."""
     words = ["bayes-home", "reproduce", args.experiment]
     for name, value in sorted(vars(args).items()):

@@ -13,7 +13,6 @@ import pytest
 from bayes_home.config import N_ACTIVITIES, OccupantSpec, SimulationConfig, TrainingConfig
 from bayes_home.home import SHS_NONE, StepRecord, home_params
 from bayes_home.occupants import (
-    _disturbance,
     cached_occupants,
     episode_metrics,
     learner_tables,
@@ -22,6 +21,7 @@ from bayes_home.occupants import (
     save_occupants,
     schedule,
     train_occupants,
+    training_disturbance,
 )
 from bayes_home.simulation import log_columns, rollout_summary, simulate
 
@@ -100,12 +100,12 @@ def binomial_atol(n: int, p: float) -> float:
 
 def pushes(rate: float) -> np.ndarray:
     keys = jax.random.split(jax.random.key(5), N_PUSH_KEYS)
-    return np.asarray(jax.jit(jax.vmap(lambda key: _disturbance(key, rate)[1]))(keys))
+    return np.asarray(jax.jit(jax.vmap(lambda key: training_disturbance(key, rate)[1]))(keys))
 
 
 def test_no_disturbance_draws_nothing():
     key = jax.random.key(5)
-    same, action = _disturbance(key, 0.0)
+    same, action = training_disturbance(key, 0.0)
     assert same is key and action == SHS_NONE  # the key stream of the paper's training
 
 
@@ -121,7 +121,7 @@ def test_disturbance_pushes_at_its_rate():
     assert abs(pushed - rate * N_PUSH_KEYS) <= binomial_atol(N_PUSH_KEYS, rate)
     key = jax.random.key(5)
     assert not np.array_equal(  # a push draws: the key the step goes on with is a new one
-        jax.random.key_data(_disturbance(key, rate)[0]), jax.random.key_data(key)
+        jax.random.key_data(training_disturbance(key, rate)[0]), jax.random.key_data(key)
     )
 
 

@@ -13,8 +13,8 @@ from bayes_home.policy import (
     CONTINUE,
     LEAVE,
     SET_TH,
-    _felt_comfort_tables,
     comfort_distance,
+    felt_comfort_tables,
     initial_tables,
 )
 from bayes_home.schedules import activity_rewards, leave_costs
@@ -64,7 +64,7 @@ def hand_tables(training=TRAINING):
     shape = (1, 1, 3, 3, 2)
     pmv = np.broadcast_to(HAND_PMV, shape)
     penalty = np.broadcast_to(HAND_PENALTY, shape)
-    return _felt_comfort_tables(training, pmv, penalty)
+    return felt_comfort_tables(training, pmv, penalty)
 
 
 def discounted_rest(rewards, t, gamma):
@@ -156,7 +156,7 @@ def test_felt_comfort_continues_inside_the_band():
 def test_home_params_start_from_the_felt_comfort_tables():
     occupants = (OccupantSpec.paper("a"), OccupantSpec.paper("c"))
     params = home_params(occupants, HOME, training=TRAINING)
-    activity, setting = _felt_comfort_tables(
+    activity, setting = felt_comfort_tables(
         TRAINING, np.asarray(params.pmv), np.asarray(params.penalty)
     )
     np.testing.assert_array_equal(params.tables.activity, activity)

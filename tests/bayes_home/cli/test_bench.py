@@ -53,5 +53,5 @@ def test_non_positive_sizes_are_refused(argv):
 
 def test_training_throughput_trains_one_learner_per_home():
     # Each home is one learner of a one-outfit occupant: keys (homes, 1), a clothing axis of 1.
-    row = bench._training(2, 1)
+    row = bench.training_throughput(2, 1)
     assert row["homes"] == 2 and row["episodes_per_s"] > 0 and row["compile_s"] >= 0

@@ -56,7 +56,7 @@ def stubbed(monkeypatch, tmp_path):
     monkeypatch.setattr(experiments.exp_a, "run_exp_a", reached)
     monkeypatch.setattr(experiments.exp_bc, "run_neural_experiment", reached)
     monkeypatch.setattr(diagnose, "run_diagnostics", reached)
-    for name in ("_frozen", "_training", "_belief_filter"):
+    for name in ("frozen_throughput", "training_throughput", "filter_throughput"):
         monkeypatch.setattr(bench, name, reached)
     (tmp_path / "log.csv").write_text(
         "episode,activity,temperature,humidity,occupant\n0,0,22,50,a\n0,1,23,50,a\n"

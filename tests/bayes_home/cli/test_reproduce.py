@@ -183,7 +183,7 @@ def test_the_sweep_resolves_its_levels_and_experiment(tmp_path, started):
     assert config.levels == (0.0, 0.3) and config.experiment.seeds == 2
     assert config.experiment.occupant_model == "paper"
     assert [cell.name for _, cell in config.cells()] == ["poshs_n2", "poshs_n2"]
-    assert reproduce._command_line(args) == [
+    assert reproduce.command_line(args) == [
         *("bayes-home", "reproduce", "variability", "--levels", "0,0.3", "--occupant-counts", "2"),
         *("--out", str(tmp_path), "--paper-occupants", "--seeds", "2"),
     ]  # as run.json records it
