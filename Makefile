@@ -7,13 +7,14 @@ export JAX_PLATFORMS ?= cpu
 # its module fixtures are built once); TEST_WORKERS=0 runs them in this process.
 TEST_WORKERS ?= 2
 
-.PHONY: help demo test test-slow notebooks lint format bench mutants clean
+.PHONY: help demo test test-slow notebooks lab lint format bench mutants clean
 
 help:
 	@echo "make demo       a small Experiment A (2 occupants, 3 seeds) into runs/exp_a/"
 	@echo "make test       run the test suite (creates .venv on first use)"
 	@echo "make test-slow  run the long checks marked 'slow'"
 	@echo "make notebooks  execute the teaching notebooks into notebooks/executed/ (outputs, figures)"
+	@echo "make lab        JupyterLab on the notebooks (installs the 'notebooks' extra first)"
 	@echo "make lint       ruff check and format check"
 	@echo "make bench      print simulation throughput"
 	@echo "make mutants    mutation testing (mutmut) of the POSHS, SHS, filter, novelty, metrics: hours"
@@ -39,6 +40,15 @@ test-slow: $(STAMP)
 
 notebooks: $(STAMP)
 	$(PY) notebooks/execute.py
+
+LAB_STAMP := $(VENV)/.lab-installed
+
+$(LAB_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -c constraints.txt -e '.[test,notebooks]'
+	@touch $(LAB_STAMP)
+
+lab: $(LAB_STAMP)
+	$(VENV)/bin/jupyter lab notebooks/
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
