@@ -17,7 +17,7 @@ from inference.estimators import fit_preferences, moments_to_preferences
 from inference.filter import FilterConfig, filter_episode, filter_params
 from inference.novelty import TAU_TWO_OCCUPANTS, bayes_rule, jsd_rule
 from inference.pool import Pool
-from models import REPRESENTATIONS, EpisodeBatch
+from models import REPRESENTATIONS, EpisodeBatch, ReadingGrid
 
 __all__ = [
     "BAYES_THRESHOLD",
@@ -53,7 +53,8 @@ def _identify_batch(
         state, _ = filter_episode(params, activity, temperature, humidity, valid, config)
         if rule == "jsd":
             episode_preferences = moments_to_preferences(state.moments, config.floor)
-            decision = jsd_rule(episode_preferences, state.moments.count, preferences, tau)
+            counts = state.moments.count
+            decision = jsd_rule(episode_preferences, counts, preferences, tau, grid=config.grid)
         else:
             decision = bayes_rule(
                 activity,
@@ -77,12 +78,15 @@ def identify_episodes(
     likelihood: str = "plugin",
     tau: float = TAU_TWO_OCCUPANTS,
     threshold: float = BAYES_THRESHOLD,
+    grid: ReadingGrid | None = None,
 ) -> EpisodeIdentification:
     """Filter every episode against the pool and apply the new-occupant ``rule``.
 
     ``jsd``: the episode's running-moment preferences against the pool (paper's Algorithm 1,
     new if the smallest divergence exceeds ``tau``); ``bayes``: ``P(new | episode)`` from
-    Bayesian model comparison, new if above ``threshold``. ``likelihood`` is the filter's.
+    Bayesian model comparison, new if above ``threshold``. ``likelihood`` is the filter's;
+    ``grid``: the grid the readings lie on (cell probabilities, no sd floor; Algorithm 1 on that
+    grid), None for continuous readings (densities with the floor).
     """
     if rule not in NOVELTY_RULES:
         raise ValueError(f"rule={rule!r}: allowed {', '.join(NOVELTY_RULES)}")
@@ -90,7 +94,7 @@ def identify_episodes(
         raise ValueError(f"tau={tau!r}: must be a finite number > 0")
     if not 0 < threshold < 1:
         raise ValueError(f"threshold={threshold!r}: must lie strictly between 0 and 1")
-    config = FilterConfig(likelihood=likelihood)
+    config = FilterConfig(likelihood=likelihood, grid=grid)
     log_belief, is_new, score = _identify_batch(
         pool.preferences, *episodes, tau, threshold, rule=rule, config=config
     )

@@ -1,7 +1,6 @@
 """``bayes-home diagnose``: NUTS on a step log's episodes, ArviZ summaries, plots and LOO."""
 
 import argparse
-import json
 import os
 from pathlib import Path
 
@@ -9,8 +8,7 @@ import jax
 import matplotlib.pyplot as plt
 import pandas as pd
 
-from bayes_home.config import GridConfig
-from bayes_home.provenance import record_describes_log
+from bayes_home.cli.readings import add_readings_argument, describe_readings, readings_grid
 from bayes_home.steplog import read_step_log, step_log_to_episodes
 from inference.diagnostic_plots import (
     PPC_BAND,
@@ -28,7 +26,6 @@ from inference.files import (
     output_target,
     replace_with_temporary,
 )
-from inference.readings import reading_grid
 
 __all__ = ["OUTPUT_FILES", "add_parser", "run_diagnose", "write_outputs"]
 
@@ -130,7 +127,7 @@ def run_diagnose(args: argparse.Namespace) -> int:
         chain_method=args.chain_method,
         progress_bar=not args.no_progress,
     )
-    grid, source = _readings_grid(args.readings, episodes, args.log)
+    grid, source = readings_grid(args.readings, episodes, args.log)
     key_fit, key_ppc = jax.random.split(jax.random.key(args.seed))
     result = run_diagnostics(key_fit, episodes, episode_ids, n_occupants, config, grid)
     ppc = None if grid is None else grid_ppc(key_ppc, result.posterior, episodes, grid)
@@ -142,49 +139,15 @@ def run_diagnose(args: argparse.Namespace) -> int:
     worst = float(result.summary["r_hat"].max())
     verdict = "converged" if worst <= 1.01 else "NOT converged (r_hat > 1.01): run longer"
     print(f"\nmax r_hat {worst:.4f}: {verdict}")
-    if grid is None:
-        print(f"readings: continuous, Gaussian densities ({source})")
-    else:
+    print(describe_readings(grid, source))
+    if grid is not None:
         inside, total = ppc_coverage(ppc)
-        steps = f"{grid.step[0]:g} °C and {grid.step[1]:g} %RH"
-        print(f"readings: on a grid of {steps}, {source} (discretised likelihood, no sd floor)")
         print(
             f"PPC: {inside} of {total} grid points with data ({inside / max(total, 1):.0%}) "
             f"inside the replicates' {PPC_BAND:.0%} band"
         )
     print(f"wrote {', '.join(str(path) for path in written)}")
     return 0
-
-
-def _recorded_home_grid(log_path: Path):
-    """The home's grid from the log's run record (``LOG.run.json`` of ``simulate``), if the
-    record exists and describes this very log; else None."""
-    record_path = Path(log_path).with_suffix(".run.json")
-    if not record_describes_log(record_path, log_path):
-        return None
-    try:
-        grid = json.loads(record_path.read_text())["config"]["home"]["grid"]
-        return GridConfig(**grid).reading_grid()
-    except (KeyError, TypeError, ValueError):
-        return None
-
-
-def _readings_grid(readings: str, episodes, log_path) -> tuple[object, str]:
-    """(the readings' grid or None, where it came from) for ``--readings`` auto/grid/continuous:
-    the home's grid of the log's run record, else the grid found in the log's values."""
-    if readings == "continuous":
-        return None, "--readings continuous"
-    recorded = _recorded_home_grid(log_path)
-    if recorded is not None:
-        return recorded, "the home's grid, from the log's run record"
-    grid = reading_grid(episodes.temperature, episodes.humidity, episodes.mask)
-    if grid is None and readings == "grid":
-        raise ValueError(
-            "--readings grid: the log has no run record naming its home's grid and its "
-            "temperature and humidity do not show one (each takes ≥ 2 values, a whole number of "
-            "steps apart, each repeated); use --readings auto or continuous"
-        )
-    return grid, ("found in the log's values" if grid is not None else "no grid in the log")
 
 
 def add_parser(subparsers) -> None:
@@ -224,12 +187,6 @@ def add_parser(subparsers) -> None:
         default="sequential",
         help="run chains one after another (default, fastest on CPU) or vectorised",
     )
-    parser.add_argument(
-        "--readings",
-        choices=("auto", "grid", "continuous"),
-        default="auto",
-        help="likelihood of the readings: auto (default: grid if the log's readings lie on one), "
-        "grid (discretised, no sd floor) or continuous (Gaussian densities with the floor)",
-    )
+    add_readings_argument(parser)
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     parser.set_defaults(run=run_diagnose)

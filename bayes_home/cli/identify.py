@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 
+from bayes_home.cli.readings import add_readings_argument, describe_readings, readings_grid
 from bayes_home.steplog import read_step_log, step_log_to_episodes
 from inference import (
     BAYES_THRESHOLD,
@@ -46,6 +47,16 @@ Examples:
   bayes-home identify --pool pool.json log.csv
   bayes-home identify --pool pool.json log.csv --rule jsd --tau 0.13 --json
   bayes-home identify --pool pool.json log.csv --likelihood conjugate --threshold 0.9
+  bayes-home identify --pool pool.json log.csv --readings auto
+
+Readings: continuous by default (Gaussian densities with the sd floor, 0.5 degC and 1 %RH).
+--readings auto or grid gives readings on a grid (a log of 'bayes-home simulate': the home's
+1 degC and 5 %RH steps, from the log's run record LOG.run.json, or a grid its values show) the
+probability of their grid cell and no floor, as the POSHS's filter; the JSD rule then compares
+preferences on that grid. With a pool from fit-pool (one Gaussian per occupant and activity,
+over all outfits) the grid makes more known episodes look new: an occupant keeps one grid point
+within an episode, tighter than the pool's spread over days. A line before the table says which
+likelihood was used.
 
 With --json the output is exactly
   {{"episodes": [{{"episode": 0, "belief": {{"a": 0.99, "b": 0.01}}, "identified": "a",
@@ -136,6 +147,7 @@ def run_identify(args: argparse.Namespace) -> int:
     pool = load_pool(args.pool)
     log = read_step_log(args.log)
     episodes, episode_ids, labels = step_log_to_episodes(log)
+    grid, source = readings_grid(args.readings, episodes, args.log)
     result = identify_episodes(
         pool,
         episodes,
@@ -143,6 +155,7 @@ def run_identify(args: argparse.Namespace) -> int:
         likelihood=args.likelihood,
         tau=args.tau,
         threshold=args.threshold,
+        grid=grid,
     )
     _print_notes(log, "identify")
     if args.json:
@@ -150,6 +163,7 @@ def run_identify(args: argparse.Namespace) -> int:
         return 0
     if log.skipped_rows:
         print(f"skipped {log.skipped_rows} row(s) with a missing temperature or humidity")
+    print(describe_readings(grid, source))
     _print_table(pool, episode_ids, labels, result, args.rule)
     return 0
 
@@ -224,6 +238,7 @@ def add_parser(subparsers) -> None:
         default=BAYES_THRESHOLD,
         help=f"bayes rule: new if P(new | episode) exceeds this (default {BAYES_THRESHOLD})",
     )
+    add_readings_argument(identify, default="continuous")
     identify.add_argument("--json", action="store_true", help="print JSON instead of a table")
     identify.set_defaults(run=run_identify)
 

@@ -120,6 +120,84 @@ def test_missing_readings_are_skipped(files, capsys, tmp_path):
     assert "identified correctly 6/6" in table
 
 
+# Readings on the home's grid: T to whole °C, H to 5 %RH steps (an sd of 4 %RH spreads them over
+# a few steps, so the log's values show the grid).
+GRID_STD = np.broadcast_to(np.array([0.7, 4.0]), TRUE_MEAN.shape)
+
+
+@pytest.fixture(scope="module")
+def grid_files(tmp_path_factory):
+    """A log of six episodes of a and b whose readings lie on the home's grid, and their pool."""
+    folder = tmp_path_factory.mktemp("identify_grid")
+    columns = model_log_columns(3, TRUE_MEAN, GRID_STD, LABELS, ("a", "b"), 40)
+    columns["temperature"] = np.round(columns["temperature"]).tolist()
+    columns["humidity"] = (5 * np.round(np.asarray(columns["humidity"]) / 5)).tolist()
+    write_step_log(folder / "log.csv", columns)
+    save_pool(Pool(("a", "b"), validated_preferences(TRUE_MEAN, GRID_STD)), folder / "pool.json")
+    return folder, columns
+
+
+def _grid_belief(columns: dict[str, list], episode: int) -> np.ndarray:
+    """Independent reference: softmax of summed log cell probabilities, each Gaussian integrated
+    over its reading's grid cell, the log's end cells open to ±infinity (scipy)."""
+    rows = [i for i, e in enumerate(columns["episode"]) if e == episode]
+    activity = np.array(columns["activity"])[rows]
+    log_likelihood = 0.0
+    for variable, name, step in ((0, "temperature", 1.0), (1, "humidity", 5.0)):
+        every = np.asarray(columns[name])
+        values = every[rows][None]
+        low = np.where(values == every.min(), -np.inf, values - step / 2)
+        high = np.where(values == every.max(), np.inf, values + step / 2)
+        mean = TRUE_MEAN[:, activity, variable]
+        std = GRID_STD[:, activity, variable]
+        cell = norm.cdf(high, mean, std) - norm.cdf(low, mean, std)
+        log_likelihood = log_likelihood + np.log(cell).sum(axis=1)
+    return softmax(log_likelihood)
+
+
+def test_identify_gives_grid_readings_their_cells_likelihood(grid_files, capsys):
+    folder, columns = grid_files
+    argv = ["identify", "--pool", str(folder / "pool.json"), str(folder / "log.csv")]
+    argv += ["--readings", "auto"]
+    _, out, _ = _run(capsys, [*argv, "--json"])
+    for entry in json.loads(out)["episodes"]:
+        expected = _grid_belief(columns, entry["episode"])
+        # float32 sums of ~240 log cell probabilities: about 1e-5 relative
+        np.testing.assert_allclose(list(entry["belief"].values()), expected, atol=1e-4)
+    _, table, _ = _run(capsys, argv)
+    assert "readings: on a grid of 1 °C and 5 %RH, found in the log's values" in table
+    assert "identified correctly 6/6" in table
+
+
+def test_identify_keeps_gaussian_densities_unless_asked_for_the_grid(grid_files, capsys):
+    folder, columns = grid_files
+    argv = ["identify", "--pool", str(folder / "pool.json"), str(folder / "log.csv"), "--json"]
+    continuous = json.loads(_run(capsys, argv)[1])
+    assert continuous == json.loads(_run(capsys, [*argv, "--readings", "continuous"])[1])
+    assert continuous != json.loads(_run(capsys, [*argv, "--readings", "grid"])[1])
+    rows = np.asarray(columns["episode"]) == 0
+    readings = np.stack([np.asarray(columns[n])[rows] for n in ("temperature", "humidity")], -1)
+    activity = np.asarray(columns["activity"])[rows]
+    log_density = norm.logpdf(readings[None], TRUE_MEAN[:, activity], GRID_STD[:, activity])
+    np.testing.assert_allclose(  # float32 sums, as above
+        list(continuous["episodes"][0]["belief"].values()),
+        softmax(log_density.sum((1, 2))),
+        atol=1e-4,
+    )
+
+
+def test_identify_readings_grid_on_a_continuous_log_names_the_problem(files, capsys):
+    folder, _ = files
+    argv = ["identify", "--pool", str(folder / "pool.json"), str(folder / "log.csv")]
+    code, out, err = _run(capsys, [*argv, "--readings", "grid"])
+    assert code == 2 and out == ""
+    assert "--readings grid: the log has no run record naming its home's grid" in err
+    _, table, _ = _run(capsys, [*argv, "--readings", "auto"])
+    assert "readings: continuous, Gaussian densities (no grid in the log)" in table
+    _, table, _ = _run(capsys, argv)
+    assert "readings: continuous, Gaussian densities (--readings continuous)" in table
+
+
 _LOG_HEADER = "episode,activity,temperature,humidity\n"
 
 
