@@ -1,7 +1,8 @@
 """Experiment A (paper Section 5, SPEC §8 A): who is home, from the TH the occupant settles on.
 
 For every seed the occupants are trained alone, then the POSHS trains for 150 episodes (a random
-occupant each, SHS in shadow mode) and is tested on 50 episodes per occupant (SHS applied)
+occupant each, its actions applied; the paper's shadow mode is ``shadow_training = true``) and
+is tested on 50 episodes per occupant (SHS applied)
 (``experiments.poshs_cell``). Scores are accuracy and F1 per occupant and their mean, with the
 mean and a 95% Student-t interval over seeds, beside the paper's Table 1 and a Bayes-optimal
 oracle (``experiments.oracle``); the new-occupant ROC compares the JSD and Bayesian rules.

@@ -5,9 +5,10 @@ serves both. For every seed the occupants are trained alone (shared with Experim
 the occupant cache), then, for each number of occupants N (2 … 5 by default), four cells:
 
 - **without SHS**: each occupant alone, 50 episodes (its reward and TH-setting steps);
-- **POSHS**: Experiment A's protocol (150 training episodes in shadow mode, 50 test episodes per
-  occupant, applied; ``experiments.poshs_cell``);
-- **the network**: 175 training episodes in shadow mode, 50 test episodes per occupant, applied;
+- **POSHS**: Experiment A's protocol (150 training episodes, 50 test episodes per occupant, all
+  applied; ``experiments.poshs_cell``);
+- **the network**: 175 training episodes, 50 test episodes per occupant, all applied (the
+  paper trains in shadow mode: ``shadow_training = true`` in the TOML);
   identification by the KS test of embeddings;
 - **the oracle SHS**: presses what the occupant at home would press next
   (``bayes_home.oracle_shs``), 50 test episodes per occupant, applied: the ceiling of Table 2.

@@ -1,7 +1,8 @@
 """The POSHS cell of Experiments A, B and C: the POSHS with N occupants on every seed, scored.
 
-For every seed the POSHS trains on ``train_episodes`` episodes (a random occupant each, SHS in
-shadow mode) and is tested on ``test_episodes`` per occupant (SHS applied), all seeds at once
+For every seed the POSHS trains on ``train_episodes`` episodes (a random occupant each, SHS
+applied, or in shadow mode with ``shadow_training``) and is tested on ``test_episodes`` per
+occupant (SHS applied), all seeds at once
 (``vmap``). Each seed's log is then scored: pool entries mapped to occupants, predictions,
 the belief in the true occupant per step, the Bayes-optimal oracle on the same test episodes
 (``experiments.oracle``) and the new-occupant scores of the ROC.

@@ -113,7 +113,9 @@ def execute(
 
     os.environ.setdefault("JAX_PLATFORMS", "cpu")
     os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(JAX_CACHE))
-    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+    # every compile is kept: a notebook's many small programs (filter tables, one-off jits) would
+    # otherwise compile again in each kernel, seconds each under load
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
     notebook = with_settings(read_notebook(source), settings or {})
     client = NotebookClient(
         notebook,
