@@ -136,10 +136,11 @@ for pair in pairs:
     )
 
 # %% [markdown]
-# The three agree to six decimals: `jsd_gaussian` is the exact divergence (a fine quadrature in
-# JAX), `jsd_algorithm1` is the paper's discretised version, and the last pair, six sds apart,
-# is at the ceiling ln 2. Now the same over a range of distances, for three sds, with the
-# agreement asserted (JAX computes in float32, hence the tolerance of 1e-5).
+# The three agree to about six decimals (float32 rounding can move the last one):
+# `jsd_gaussian` is the exact divergence (a fine quadrature in JAX), `jsd_algorithm1` is the
+# paper's discretised version, and the last pair, twelve sds apart, is at the ceiling ln 2.
+# Now the same over a range of distances, for three sds, with the agreement asserted (JAX
+# computes in float32, hence the tolerance of 1e-5).
 
 # %%
 shifts = np.linspace(0.0, 6.0, 13)  # distance between the two means, °C
@@ -463,7 +464,8 @@ print(f"the known day's closest entry: {closest}")
 assert closest[0] == KNOWN[0], "the known day is closest to one of its own occupant's entries"
 
 # %% [markdown]
-# The known day is below the dashed line for one of its own occupant's entries; the new day is
+# The known day is below the dashed line for one of its own occupant's entries (an entry at
+# divergence 0, where the day's readings match it exactly, shows no bar); the new day is
 # above it for every entry (a newcomer whose readings sit one grid point away from a known
 # habit in a single (activity, variable) pair scores 0.139, just above τ). The Bayesian rule's
 # pieces for the same two days, as log probabilities (nats):
@@ -479,6 +481,10 @@ for title, case in cases.items():
     )
 
 # %% [markdown]
+# The entries were fitted with sd 0, so an entry gives each reading on its own grid points
+# probability 1: a day that matches it exactly has log evidence 0 (printed as −0.0), and a
+# reading off its points is all but impossible under it (hence the new day's large negative
+# log evidence for even its best entry).
 # On the known day an entry explains the readings far better than a stranger could: the fresh
 # occupant has to spread its probability over every preference the prior allows, while the
 # entry puts it where this person settles. On the new day no entry puts much probability where
@@ -542,11 +548,12 @@ plt.show()
 
 # %% [markdown]
 # Neither curve reaches the top-left corner (a perfect detector). Much of that is the
-# occupants, not the rules: the paper's occupants differ by a few hundredths of a met, and on a
-# grid of whole degrees the newcomer's habits are often those of some known occupant in some
-# outfit, or one grid point away. Section 1 tells us how to read the JSD scores: a day that
-# puts each activity on one grid point scores k × 0.139 against an entry of the same kind when
-# k of its six (activity, variable) pairs differ. Let us count.
+# occupants, not the rules: the paper's occupants differ by at most 0.15 met in any activity
+# (exercise 3 prints their rates), and on a grid of whole degrees the newcomer's habits are
+# often those of some known occupant in some outfit, or one grid point away. Section 1 tells
+# us how to read the JSD scores: a day that puts each activity on one grid point scores
+# k × 0.139 against an entry of the same kind when k of its six (activity, variable) pairs
+# differ. Let us count.
 
 # %%
 one_cell = np.sqrt(LN2) / 6  # the divergence of one pair one grid point apart (section 1)
@@ -660,8 +667,11 @@ assert np.all(np.diff(chosen) <= 0), "a dearer missed newcomer never raises the 
 #    occupants and the newcomer, in a random order, through an empty pool that learns as the
 #    POSHS does: a day the JSD rule calls new becomes an entry, any other day is blended into
 #    its closest entry by the paper's moving average. How many entries does each of τ = 0.05,
-#    0.13, 0.20, 0.40 make? (The default settings stream four people with three outfits each:
-#    twelve entries would be one per person and outfit.)
+#    0.13, 0.20, 0.40 make? (Hints: `scores_of` returns each day's own preference, `own_mean`
+#    and `own_std`, and its readings per activity, `counts`; `jsd_rule` takes the pool's slots
+#    in use as `active=`, and `moving_average_update` blends a day into an entry.) The default
+#    settings stream four people with three outfits each: twelve entries would be one per
+#    person and outfit.
 # 3. Repeat the ROC of section 3 with another newcomer (`LEFT_OUT = "d"`, the same pool).
 #    How do the AUCs change? Compare the occupants' metabolic rates (`OccupantSpec.paper`).
 

@@ -398,6 +398,7 @@ fig.suptitle("Belief in whoever is home, over the steps of test episodes")
 plt.show()
 
 # %% [markdown]
+# Where the two curves coincide, the POSHS's solid line is hidden under the oracle's dashed one.
 # Both curves start near 1/N. The POSHS spreads its belief evenly over its entries, and each
 # occupant holds about 1/N of them (one per outfit, section 5). Nothing moves during the first
 # few steps, while the occupant presses buttons from 18 °C to a comfortable TH: only settled
@@ -485,7 +486,8 @@ for j, name in enumerate(labels):
     ax_steps.bar(x, [rewards[n][name]["TH steps"] for n in OCCUPANT_COUNTS], width, label=name)
 for ax in (ax_reward, ax_steps):
     ax.set_xticks(np.arange(len(OCCUPANT_COUNTS)), [f"N = {n}" for n in OCCUPANT_COUNTS])
-ax_reward.set_ylim(280, 294)
+means = [rewards[n][name]["reward"] for n in OCCUPANT_COUNTS for name in labels]
+ax_reward.set_ylim(np.floor(min(means)) - 3, np.ceil(max(means)) + 2)  # not from 0: see below
 ax_reward.set_ylabel("occupant reward per test episode")
 ax_reward.set_title("Reward (bars: ± 1 s.e. over test episodes)")
 ax_steps.set_ylabel("TH-setting steps per episode")
@@ -495,7 +497,9 @@ fig.suptitle(f"One seed, {TEST_EPISODES} test episodes per occupant")
 plt.show()
 
 # %% [markdown]
-# The oracle SHS takes over most of the pressing: the occupant is left with about three
+# The reward axis does not start at 0: every home earns most of its reward from comfort, and an
+# SHS can only change the few reward points the presses cost, so the bars' tops are what to
+# compare. The oracle SHS takes over most of the pressing: the occupant is left with about three
 # TH-setting steps per episode instead of seven or eight. Those three are not wasted moves: in
 # one step both may press, the SHS first and then the occupant, who is still not comfortable.
 # With the default settings (150 training episodes) the POSHS gets most of the way, with a gain
@@ -565,8 +569,9 @@ display(table)
 # 1 °C warmer, and on the home's 1 °C grid that is a different habit. So the pool keeps about
 # one entry per occupant and outfit, and the belief starts spread over all of them. Every entry
 # was created by a training episode that the rule declared new (at test the pool is frozen).
-# The memory the pool spends is the Q-tables: 3 × 15 × 9 × 5 = 675 values per entry, 10,125 for
-# five occupants as in the paper.
+# The memory the pool spends is the Q-tables: 3 × 15 × 9 × 5 = 2,025 values per entry (3
+# activities, 15 temperatures, 9 humidities, 5 actions), 10,125 for five entries as in the
+# paper.
 
 # %%
 from bayes_home.poshs import parameter_count
@@ -627,7 +632,7 @@ for ax, entry in zip(axes, chosen, strict=True):
     ax.set_title(f"entry {entry} (occupant {LETTERS[owner[entry]]}), activity {activity}")
     ax.set_xlabel("temperature T (°C)")
 axes[0].set_ylabel("relative humidity H (%RH)")
-axes[0].legend(loc="upper left", fontsize=8)
+axes[0].legend(loc="upper left", fontsize=8, facecolor="0.35", labelcolor="white")
 fig.colorbar(image, ax=axes, label="highest press probability")
 plt.show()
 
@@ -769,8 +774,9 @@ display(
 #
 # 1. The paper's POSHS acts on the belief-weighted Q-values instead. This project's earlier
 #    rule put two gates in front of them: a belief of at least 0.9 in one entry, and a Q-value
-#    margin of 0.8 over `none` (`acting = "gates"`). Run it with the smallest N (2 by default)
-#    and compare its gain share and TH-setting steps with the expected-gain POSHS's.
+#    margin of 0.8 over `none` (`acting = "gates"`, a field of `poshs_config`, a dataclass).
+#    Run it with the smallest N (2 by default) and compare its gain share and TH-setting steps
+#    with the expected-gain POSHS's (`gain_share` of section 4 computes the share).
 
 # %% tags=["solution"] jupyter={"source_hidden": true}
 # Solution to exercise 1
@@ -803,8 +809,10 @@ print(
 # 2. The new-occupant threshold τ = 0.13 decides when an episode gets an entry of its own. How
 #    far apart are the trained entries by the rule's own divergence? For each entry of the
 #    largest N, find its nearest other entry with `inference.novelty.jsd_rule` (the entry as the
-#    "episode", the other entries as the pool). Whose entry is the nearest, and what would a
-#    looser τ merge first: outfits of one occupant, or different occupants?
+#    "episode", the other entries as the pool, every activity counted as observed). The rule's
+#    settings as the POSHS uses them are in `poshs_config.for_home(home)`: `tau`, `combine`,
+#    `amplification`, and the home's grid as `filter.grid`. Whose entry is the nearest, and what
+#    would a looser τ merge first: outfits of one occupant, or different occupants?
 
 # %% tags=["solution"] jupyter={"source_hidden": true}
 # Solution to exercise 2
@@ -868,3 +876,10 @@ print(
     f"(seed {SEED}: {scores[n]['accuracy']:.3f}), gain share {gain_share(n, reward):.2f} "
     f"(seed {SEED}: {rewards[n]['gain share']:.2f})"
 )
+
+# %% [markdown]
+# The occupants and their habits stay the same, so the pool ends up with much the same entries
+# and the accuracy moves little, if at all. The gain share moves more: it is a ratio of small
+# reward differences (a few points out of about 290), and which presses the entries have seen
+# often enough to press for the occupant depends on who happened to be home in which order
+# during training. That is why the README reports gain shares over 5 seeds with intervals.

@@ -56,6 +56,9 @@ LSTM_HIDDEN = 48  # LSTM hidden units, which is also the embedding's size (paper
 # each scaled to [0, 1].
 
 # %%
+import warnings
+
+warnings.filterwarnings("ignore", message="IProgress not found")  # tqdm's note on ipywidgets
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -71,8 +74,10 @@ print("activity 1 at 22 °C, 45 %RH, the occupant just pressed incT, the SHS did
 print(np.round(np.asarray(step), 3))
 
 # %% [markdown]
-# 22 °C is the middle of the temperature grid, hence 0; activity 1 of 0 … 2 gives 0.5; `incT` is
-# occupant action 2 of 0 … 5, hence 0.4; `none` is SHS action 4 of 0 … 4, hence 1.
+# 22 °C is the middle of the temperature grid (15 … 29 °C), hence 0; 45 %RH is one grid step
+# below the middle of the humidity grid (30 … 70 %RH in steps of 5), and one step is 0.387 of
+# the grid's sd; activity 1 of 0 … 2 gives 0.5; `incT` is occupant action 2 of 0 … 5, hence
+# 0.4; `none` is SHS action 4 of 0 … 4, hence 1.
 
 # %% [markdown]
 # The **LSTM** baseline (a "DRQN", deep recurrent Q-network) maps each step's features through a
@@ -320,20 +325,28 @@ more = ax_epsilon.get_legend_handles_labels()
 ax_reward.legend(lines[0] + more[0], lines[1] + more[1], loc="lower right")
 fig.tight_layout()
 plt.show()
+few = min(10, TRAIN_EPISODES // 2)  # episodes at each end of training, not overlapping
 print(
-    f"SHS reward per episode: first 10 episodes {lstm_log.shs_reward[training][:10].mean():.1f},"
-    f" last 10 {lstm_log.shs_reward[training][-10:].mean():.1f};"
-    f" at test {lstm_log.shs_reward[testing].mean():.1f}"
+    f"SHS reward per episode: first {few} episodes"
+    f" {lstm_log.shs_reward[training][:few].mean():.1f},"
+    f" last {few} {lstm_log.shs_reward[training][-few:].mean():.1f};"
+    f" at test {lstm_log.shs_reward[testing].mean():.1f};"
+    f" the occupant's TH-setting steps at test: {lstm_log.th_steps[testing].mean():.1f}"
 )
 
 # %% [markdown]
-# Read the right panel first: early on the SHS explores (ε near 1), takes random actions and
-# mismatches the occupant at many steps; as ε decays its reward rises towards 0 (at most steps the
-# right action is `none`, and a press it anticipates scores 0 too). The TD loss is small because
-# rewards are rarely −1, and it need not fall steadily: the targets move with the network (the
-# target copy changes every 7 updates) and, trained applied, the SHS's own moves change what the
-# occupants do. The loss tells you how consistent the Q-values are, not whether the SHS knows who
-# is home.
+# Read the right panel first. ε is how often the network *proposes* a random action, but an SHS
+# trained with its actions applied carries out a proposal only when its calibrated chance that the
+# occupant would press that button is above 1/2 (section 2). At the start it has no such evidence,
+# so its random proposals are held back and it does nothing; at most steps `none` is right anyway.
+# While it does nothing, an episode's reward is minus the occupant's TH-setting steps that day,
+# which is why the dots fall on a few whole numbers. The reward rises towards 0 only as the SHS
+# learns to press ahead of the occupant (a press it anticipates scores 0), and after a few training
+# episodes (the test suite's small run) the curve may well stay flat: compare the test reward
+# printed above with the occupant's TH-setting steps. The TD loss is small because rewards are
+# rarely −1, and it need not fall steadily: the targets move with the network (the target copy
+# changes every 7 updates) and, trained applied, the SHS's own moves change what the occupants do.
+# The loss tells you how consistent the Q-values are, not whether the SHS knows who is home.
 
 # %% [markdown]
 # ## 3. What the embeddings show
@@ -472,9 +485,9 @@ assert distinct <= len(names) * occupants.config.clothing_levels  # one history 
 # another occupant's. The stars are *training* episodes, played while the network was still
 # changing and exploring, so they need not resemble the test episodes at all.
 #
-# The paper's embedding, the hidden state after the last valid step, has even fewer distinct
-# values: after a long stretch of the same activity at the same TH the LSTM's state settles, so it
-# mostly remembers how the episode ended.
+# The paper's embedding, the hidden state after the last valid step, can have even fewer distinct
+# values (the second count printed above): after a long stretch of the same activity at the same TH
+# the LSTM's state settles, so it mostly remembers how the episode ended.
 
 # %% [markdown]
 # **The KS decisions.** `identify_episode` embeds an episode and the pool with the same network
@@ -515,9 +528,10 @@ for i, name in enumerate(names):
 # **What the test compares**, on one test episode of occupant a. For every embedding component,
 # the values it takes over the episode's valid steps form one sample; the same component over a
 # stored episode's valid steps forms the other. The figure shows, for the component whose D
-# differs most between the entries, the episode's ECDF (dashed) over those of the stored
-# entries. Before it we redo the rule by hand, with `ks_two_sample` per component and medians,
-# and check it against `ks_rule`'s decision.
+# differs most between the entries, the episode's ECDF (dashed) over those of the stored entries
+# (colour: the occupant an entry maps to; line style: which of that occupant's entries). Before it
+# we redo the rule by hand, with `ks_two_sample` per component and medians, and check it against
+# `ks_rule`'s decision.
 
 # %%
 episode = int(np.flatnonzero(true_test == 0)[0])
@@ -561,11 +575,15 @@ def plot_ecdf(values, **style):
     ax.step(ordered, np.arange(1, len(ordered) + 1) / len(ordered), where="post", **style)
 
 
+styles = ["-", "-.", ":", (0, (5, 1)), (0, (3, 1, 1, 1, 1, 1))]  # one per entry of an occupant
 for entry in per_entry:
     stored_steps = np.asarray(pool_embedded.step_embeddings[entry])[np.asarray(pool.valid[entry])]
+    rank = int(np.sum(entry_owner[entries[entries < entry]] == entry_owner[entry]))
     plot_ecdf(
         stored_steps[:, component],
         color=colours[entry_owner[entry]],
+        ls=styles[rank % len(styles)],
+        lw=1.6,
         alpha=0.8,
         label=f"entry {entry} ({names[entry_owner[entry]]}), "
         f"D = {per_entry[entry][0][component]:.2f}",
@@ -583,9 +601,9 @@ plt.show()
 
 # %% [markdown]
 # The KS distance D of an entry is the largest vertical gap between its curve and the dashed one
-# (its value is in the legend). The entry the rule picks traces a curve close to the dashed one;
-# entries of other habits are shifted. The decision rests on the median over all components,
-# not on this one alone.
+# (its value is in the legend). The entry the rule picks traces a curve close to the dashed one (at
+# D = 0 it lies right under it); entries of other habits are shifted. The decision rests on the
+# median over all components, not on this one alone.
 
 # %% [markdown]
 # ## 4. Beside the POSHS
@@ -708,8 +726,9 @@ plt.show()
 # %% [markdown]
 # What this run can show: the whole machinery working end to end on a laptop, a training curve,
 # embeddings you can look at, KS decisions you can recompute, and a first comparison on one
-# seed. What it cannot: a network of 48 hidden units is not the paper's 175, a few training
-# episodes are not 175, and one seed says little. Because every test episode of an (occupant,
+# seed. What it cannot: a network of `LSTM_HIDDEN` hidden units is not the paper's 175, the
+# test suite's small run trains for a few episodes where the paper trains for 175, and one seed
+# says little. Because every test episode of an (occupant,
 # outfit) pair is the same history, the test accuracy moves in large jumps: a whole outfit's
 # episodes are right or wrong together. Rerun this notebook with another `SEED` or another
 # `TRAIN_EPISODES` and the network's accuracy can change a lot; the POSHS's changes far less.
