@@ -77,7 +77,9 @@ OCCUPANT_CACHE = Path("cache")  # trained occupants, shared by the notebooks of 
 #
 # (A seventh input, external work `wme`, is 0 here.) `bayes_home.comfort.pmv_ppd` computes PMV
 # and PPD in JAX, broadcasting over every input. One value: a person at 1.2 met (light office
-# work) in 0.5 clo (trousers and a short-sleeved shirt), in a room at 22 °C and 60 %RH.
+# work) in 0.5 clo (trousers and a short-sleeved shirt), in a room at 22 °C and 60 %RH whose
+# walls are at 22 °C too, with a slight draught of 0.1 m/s (not yet the home's walls and still
+# air).
 
 # %%
 from bayes_home.comfort import pmv_ppd
@@ -165,9 +167,11 @@ plt.show()
 # body; measured in the next section). The three activities need different rooms: the more heat
 # the body makes, the cooler it wants the air. The green strip is the comfort band of the next
 # section; each curve crosses it over about 2.5–3 °C. (`limit_inputs=True`, the default, refuses
-# inputs outside ISO 7730's range of validity, such as met below 0.8; `False` computes anyway.
-# Everything here is inside the range; the `pmv_grid` of the next section passes `False` because
-# the home's grid reaches PMV values past ±2.)
+# inputs outside ISO 7730's range of validity, such as met below 0.8 or a water vapour pressure
+# above 2700 Pa; `False` computes anyway and only reports the check in the result's `within_limits`.
+# The limits concern the inputs, not the PMV: the values below −2 at the cold end of this figure are
+# computed either way. The `pmv_grid` of the next section always passes `False`, because one corner
+# of the home's grid is just outside the range: checked below the heat maps.)
 
 # %% [markdown]
 # ## 2. The comfort band and the penalty
@@ -240,10 +244,29 @@ fig.colorbar(mesh, ax=axes, label="PMV")
 fig.suptitle(f"Occupant a in {occupant_a.clothing} clo: where |PMV| ≤ {occupant_a.band}")
 plt.show()
 
+# which grid points lie outside ISO 7730's input ranges? (pmv_grid computes them anyway)
+in_range = pmv_ppd(
+    tdb=gt,
+    tr=home.mean_radiant_temperature,
+    vr=home.air_speed,
+    rh=gh,
+    met=occupant_a.met[0],
+    clo=occupant_a.clothing,
+    limit_inputs=False,
+).within_limits
+outside = ~np.asarray(in_range)
+corners = zip(gt[outside], gh[outside], strict=True)
+corners = ", ".join(f"{t:.0f} °C, {h:.0f} %RH" for t, h in corners)
+print(f"grid points outside ISO 7730's input ranges: {corners}")
+assert outside.sum() == 1 and gt[outside][0] == 29 and gh[outside][0] == 70
+
 # %% [markdown]
 # The comfortable region is a narrow, slightly tilted strip: temperature decides almost
 # everything, humidity very little (moister air feels a bit warmer, so the strip leans to the
 # left at the top). Going from activity 0 to activity 2 moves the strip about 4–5 °C cooler.
+# (The line under the figure is the reason `pmv_grid` passes `limit_inputs=False`: at 29 °C and
+# 70 %RH the water vapour pressure of the air is above ISO 7730's limit of 2700 Pa.)
+#
 # How little does humidity matter? Compare one grid step of each on the home's grid:
 
 # %%
@@ -379,12 +402,13 @@ plt.show()
 # %% [markdown]
 # ## 4. A trained occupant lives a day
 #
-# The occupants are *hierarchical* reinforcement learners, built like a person organising a day:
-# a top level picks the next unfinished activity; inside an activity, a middle level chooses
-# `continue`, `leave` or "set TH"; and "set TH" hands over to a bottom level that picks which
-# button to press. Each level is a Q-table, learnt by trial and error over 350 simulated days
-# alone in the home, with one policy per outfit (the occupant knows what it is wearing). Then
-# the tables are frozen.
+# The occupants are *hierarchical* reinforcement learners, built like a person organising a day: a
+# top level picks the next unfinished activity; inside an activity, a middle level chooses
+# `continue`, `leave` or "set TH"; and "set TH" hands over to a bottom level that picks which button
+# to press. Each level is a Q-table, a table of how much future reward each choice is expected to
+# bring in each situation, learnt by trial and error (Q-learning) over 350 simulated days alone in
+# the home, with one policy per outfit (the occupant knows what it is wearing). Then the tables are
+# frozen: a trained occupant always takes its table's best choice (ties broken at random).
 #
 # Training the pair a and b takes about half a minute, so the course trains them once and keeps
 # them in a cache folder beside the notebooks: `cached_occupants` reads them from there, or
@@ -421,10 +445,12 @@ print("shape (occupant, episode, step):", records.temperature.shape)
 
 # %% [markdown]
 # **The trace of one day.** Below: occupant a on day `TRACE_EPISODE`. The top panel shows the
-# temperature, with the shaded range where this activity is comfortable in today's outfit at the
-# current humidity (read from the PMV table the home uses: `trained.params().pmv`, indexed by
-# occupant, outfit, activity, T and H). The middle panel shows the humidity. The bottom panel
-# shows the activity the occupant is in, with a marker at every button press.
+# temperature, with the shaded range where this activity is comfortable in today's outfit
+# at the current humidity (read from the PMV table the home uses: `trained.params().pmv`, indexed by
+# occupant, outfit, activity, T and H; the shading covers the comfortable grid temperatures, each
+# drawn as its 1 °C cell, so its edges lie half a degree beyond them). The middle panel shows the
+# humidity. The bottom panel shows the activity the occupant is in, with a marker at every button
+# press.
 
 # %%
 params = trained.params()
@@ -459,7 +485,7 @@ def plot_trace(records, occupant, episode):
         step="mid",
         color="green",
         alpha=0.2,
-        label="comfortable T for the activity",
+        label="comfortable grid temperatures for the activity",
     )
     ax_t.step(steps, day.temperature[steps], where="mid", color="k", label="T")
     ax_t.set(ylabel="T (°C)", ylim=(grid.temperature_min - 0.5, grid.temperature_max + 0.5))
@@ -758,20 +784,29 @@ assert int(np.argmax(widths)) == 2 and min(widths) > home_range
 # %% tags=["solution"] jupyter={"source_hidden": true}
 # Solution to exercise 3
 plot_trace(records, occupant=1, episode=TRACE_EPISODE)
+# no leaves (checked above): the day's first activity is the one it starts in, done in one go
+in_first = records.activity == records.activity[:, :, :1]
+first_presses = (is_press & in_first).sum(-1)  # (occupant, day): on the way up from 18 °C
+later_presses = (is_press & ~in_first).sum(-1)  # (occupant, day): between activities
 for i, spec in enumerate(config.occupants):
-    per_activity = [(is_press[i] & (records.activity[i] == k)).sum() / n_days for k in range(3)]
     print(
         f"occupant {spec.name}: mean settled T per activity "
-        f"{np.round(np.nanmean(settled_t[i], axis=0), 1)} °C; presses a day in activity 0, 1, 2: "
-        f"{np.round(per_activity, 1)}, in all {th_steps[i].mean():.1f}"
+        f"{np.round(np.nanmean(settled_t[i], axis=0), 1)} °C; presses a day: "
+        f"{first_presses[i].mean():.1f} in the first activity, "
+        f"{later_presses[i].mean():.1f} after it, {th_steps[i].mean():.1f} in all"
     )
 assert th_steps[1].mean() < th_steps[0].mean()
+assert first_presses[1].mean() < first_presses[0].mean()
+saved_first = (first_presses[0] - first_presses[1]).mean()  # presses a day b saves over a
+saved_later = (later_presses[0] - later_presses[1]).mean()
+assert 0 < saved_first < saved_later, "b saves a little at first and most between activities"
 
 # %% [markdown]
 # Occupant b makes more heat in every activity, so its comfortable ranges lie lower: on the way
-# up from 18 °C in its first activity it stops pressing `incT` earlier. Its three metabolic
-# rates are also closer together (1.15–1.45 met against a's 1.0–1.4), so its ranges overlap
-# more and the temperature it settled on often suits the next activity as well: it presses far
-# less between activities. Fewer presses, more reward, and it is just as comfortable as a. (The
-# day drawn may differ from a's in outfit and activity order: each occupant's days are drawn
-# separately.)
+# up from 18 °C in its first activity it stops pressing `incT` earlier, on average. Its three
+# metabolic rates are also closer together (1.15–1.45 met against a's 1.0–1.4), so its ranges
+# overlap more and the temperature it settled on often suits the next activity as well: most of
+# the difference is in the presses between activities. Fewer presses, more reward, and it is
+# just as comfortable as a. (The two traces need not show this day by day: each occupant's days
+# are drawn separately, so b's day may differ from a's in outfit and activity order, and a
+# lighter outfit alone moves the comfortable range about 1 °C up, as exercise 1 found.)
