@@ -166,9 +166,9 @@ assert all(np.all(log.humidity == 50.0) for log in logs.values())
 
 # %% [markdown]
 # What to see: in activity 0 occupant a likes it about 2 °C warmer than b; in activities 1
-# and 2 the two are a degree or less apart, closer than their sds. Humidity is 50 %RH in every
-# reading of both (the occupants hardly feel a 5 %RH change, so they never touch it): its sd
-# sits on the 1 %RH floor, and it cannot tell them apart.
+# and 2 the two are about a degree apart or less, closer than the sd of either (checked in the
+# cell). Humidity is 50 %RH in every reading of both (the occupants hardly feel a 5 %RH change,
+# so they never touch it): its sd sits on the 1 %RH floor, and it cannot tell them apart.
 #
 # ### The filter, one reading at a time
 #
@@ -326,12 +326,12 @@ for n in sorted({1, 2, 5, 40, n_settled}):
 #
 # ### Densities grow without bound; cell probabilities do not
 #
-# The home moves temperature in 1 °C steps and humidity in 5 %RH steps, so every reading is a
-# grid point, and an occupant that settles sits on *one* point for a whole activity (forty equal
-# readings). A Gaussian fitted to forty equal numbers has sd 0 (so does the humidity of our
-# whole pool), and its density at that point, $1/(\sigma\sqrt{2\pi})$, is infinite. That is
-# why the continuous filter raises every sd to a floor: it caps how much one matching reading
-# can count.
+# The home moves temperature in 1 °C steps and humidity in 5 %RH steps, so every reading is a grid
+# point, and an occupant that settles sits on *one* point for a whole activity (forty equal
+# readings). A Gaussian fitted to forty equal numbers has sd 0 (so, before the floor, does the
+# humidity of our whole pool), and its density at that point, $1/(\sigma\sqrt{2\pi})$, is infinite.
+# That is why the continuous filter raises every sd to a floor: it caps how much one matching
+# reading can count.
 #
 # The alternative (README, "Readings on a grid") is to say what a reading is: the Gaussian
 # draw rounded to the grid. A reading $g$ then has the probability of its cell,
@@ -422,7 +422,7 @@ def log_belief_curves(preferences, batch, config):
     The scan of filter_episode, written out to keep the log beliefs: its probabilities round to
     exactly 0 and 1 in float32 after a few dozen readings."""
     params = filter_params(preferences, config)
-    start = init_belief(*preferences.mean.shape[:2])  # uniform over the occupants
+    start = init_belief(*preferences.mean.shape[:2])  # uniform; arguments: occupants, activities
 
     def one_episode(activity, temperature, humidity, mask):
         def step(state, reading):
@@ -473,7 +473,7 @@ for ax, (title, odds) in zip(axes.flat, log_odds.items(), strict=True):
             odds[episode],
             color=f"C{test_true[episode]}",
             ls="-" if right else "--",
-            label=f"episode {episode}, occupant {occupant}",
+            label=f"episode {episode}, occupant {occupant}, named {'right' if right else 'wrong'}",
         )
     ax.axhline(0.0, color="grey", lw=0.8)
     for change in (40.5, 80.5):  # activity changes (checked below)
@@ -483,19 +483,20 @@ for ax in axes[1]:
     ax.set_xlabel("settled reading")
 for ax in axes[:, 0]:
     ax.set_ylabel("log odds of the true occupant (nats)")
-axes[0, 0].legend(fontsize=8)
+handles, labels_shown = axes[0, 0].get_legend_handles_labels()
+fig.legend(handles, labels_shown, loc="lower center", ncol=len(shown), fontsize=8)
 fig.suptitle("Evidence for the true occupant under six filters (dotted: the activity changes)")
-fig.tight_layout()
+fig.tight_layout(rect=(0, 0.05, 1, 1))  # room for the legend below the panels
 plt.show()
 
 # %% [markdown]
 # What to see:
 #
-# - **Plug-in** (left column): straight lines. While the occupant sits on one point, every
-#   reading adds the same log-likelihood ratio, so the evidence grows linearly and its slope
+# - **Plug-in** (left and middle columns): straight lines. While the occupant sits on one point,
+#   every reading adds the same log-likelihood ratio, so the evidence grows linearly and its slope
 #   changes only when the activity does (here after readings 40 and 80: each activity gives 40
-#   settled readings). One activity in which the two occupants' habits differ by a couple of
-#   degrees can add a hundred nats or more.
+#   settled readings). One activity in which the two occupants' habits differ by a couple of degrees
+#   can add a hundred nats or more.
 # - **Floor.** The default floor does not bind here: every fitted temperature sd (section 1) is
 #   above 0.5 °C, and humidity carries no information either way. So the continuous and the
 #   grid plug-in filters look alike and name the same occupant in every test episode. The wide
@@ -571,8 +572,9 @@ print("conjugate, closed form, log posterior    :", closed_form.round(4))
 # floor) on every test episode and average, per occupant, the belief in the true occupant after
 # each settled reading. `identify_episodes(pool, episodes)`, the function behind the command
 # `bayes-home identify --pool pool.json steps.csv`, runs the same filter (by default the
-# paper's; `grid=grid` scores grid cells instead) and returns per episode the final belief, the
-# occupant it names (the highest belief) and a new-occupant decision (notebook 04).
+# paper's; `grid=grid` scores grid cells instead) and returns per episode the final belief
+# (`belief`), the occupant it names (`identified`, the highest belief) and a new-occupant
+# decision (`new_occupant`, notebook 04).
 
 # %%
 all_beliefs = np.exp(log_belief_curves(pool.preferences, episodes["test"], FilterConfig()))
@@ -652,12 +654,12 @@ for ax, curve, title in (
 ):
     for i, name in enumerate(names):
         mine = test_true == i
-        ax.plot(readings, curve[mine].T, color=f"C{i}", lw=0.5, alpha=0.25)
+        ax.plot(readings, curve[mine].T, color=f"C{i}", lw=0.6, alpha=0.4)
         ax.plot(readings, curve[mine].mean(0), color=f"C{i}", lw=2.5, label=f"occupant {name}")
     ax.set(title=title, xlabel="settled reading")
     ax.set_ylim(-0.03, 1.03)
 axes[0].set_ylabel("belief in the true occupant")
-axes[0].legend()
+axes[1].legend(loc="lower right")
 fig.suptitle("Belief in the true occupant: mean over test episodes (thick), each episode (thin)")
 fig.tight_layout()
 plt.show()
@@ -673,11 +675,13 @@ print(f"final mean belief, per outfit pool:   {outfit_true_belief[:, -1].mean():
 #
 # ## Exercises
 #
-# 1. **No floor on continuous readings.** Try `FilterConfig(std_floor=(0.0, 0.0))`. What
-#    happens, and why? Then give the per-outfit pool of section 4 (its sds are all 0 before the
-#    floor) a tiny floor of 0.001 °C and 0.001 %RH. How much does one reading count, on an
-#    entry's point and one grid step off it, beside the default floor and the grid's point
-#    mass? What does the belief in the true occupant look like after the first settled reading?
+# 1. **No floor on continuous readings.** Try `FilterConfig(std_floor=(0.0, 0.0))`. What happens,
+#    and why? Then give the per-outfit pool of section 4 (its sds are all 0 before the floor;
+#    `fit_pool` has already raised them to 0.5 °C / 1 %RH, so refit it without a floor with
+#    `fit_preferences` as in section 3) a tiny floor of 0.001 °C and 0.001 %RH. How much does one
+#    reading count, on an entry's point and one grid step off it, beside the default floor and the
+#    grid's point mass? What does the belief in the true occupant look like after the first settled
+#    reading?
 # 2. **A stranger.** Fit a pool on occupant a's episodes only and identify occupant b's test
 #    episodes with it. What is the belief, what is identified, and what does the new-occupant
 #    decision say?
@@ -731,8 +735,10 @@ for label, belief in (("default floor", outfit_beliefs), (f"floor {TINY}", tiny_
 # step away costs half a million, so after one reading the belief is 0, 1 or an exact tie
 # between entries on the same point, never anything in between, and one reading off by a
 # degree outweighs tens of thousands of matching ones. With the default floor one step off
-# costs 2 nats more than a match and the belief grows gradually. The grid's point mass is as
-# decisive (about −317 nats for a step off) but never rewards a match with more than log 1 = 0:
+# costs 2 nats more than a match and the belief grows gradually. The grid's point mass is
+# nearly as decisive (about −317 nats for a step off: exactly it would be −∞, but the library
+# raises a scale below 2 % of a grid step to that, which keeps float32 beliefs finite) but
+# never rewards a match with more than log 1 = 0:
 # on a grid the floor is no longer a numerical necessity, only a statement of how far from its
 # habit an occupant may stray.
 
@@ -786,5 +792,6 @@ for title, curve, named in (
 
 # %% [markdown]
 # With an entry per outfit two readings are usually enough. With one entry per occupant the
-# answer depends on the outfit: some need a couple of readings, some most of an activity, and
-# the episodes that never get there are those the filter names wrongly.
+# answer depends on the outfit: some episodes need a couple of readings, some dozens, some wait
+# for a later activity (past reading 40 or 80), so the median depends on which outfits the test
+# log happened to draw; the episodes that never get there are those the filter names wrongly.
