@@ -48,14 +48,19 @@ PPC_REPLICATES = 50  # posterior draws replicated in the predictive check (repli
 # %% [markdown]
 # ## Setting up
 #
-# The imports, and three conventions of the course: trained occupants come from a shared cache
-# folder beside the notebooks, JAX keeps every compiled program on disk (so a second run starts
-# quickly), and JAX's 32-bit default integers trigger a harmless xarray warning that we silence.
+# The imports, and a few settings: trained occupants come from a shared cache folder beside the
+# notebooks, and JAX keeps every compiled program on disk, so a second run starts quickly. Three
+# warnings are silenced: tqdm's (no progress bars here), xarray's about JAX's 32-bit integers
+# (harmless), and ArviZ's about Pareto `k` (`arviz.loo` prints the same in its report).
 
 # %%
 import tempfile
 import warnings
 from pathlib import Path
+
+warnings.filterwarnings("ignore", message="IProgress not found")  # no progress bars here
+warnings.filterwarnings("ignore", message="Explicitly requested dtype int64")
+warnings.filterwarnings("ignore", message="Estimated shape parameter of Pareto")  # printed by loo
 
 import arviz
 import jax
@@ -63,6 +68,7 @@ import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
 import numpyro
+import numpyro.distributions as dist
 from IPython.display import display
 from numpyro.contrib.render import get_model_relations
 from numpyro.infer import Predictive
@@ -92,7 +98,6 @@ from models import (
 )
 
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)  # cache small programs too
-warnings.filterwarnings("ignore", message="Explicitly requested dtype int64")
 OCCUPANT_CACHE = Path("cache")
 CONFIG = SimulationConfig()  # occupants a and b, the default home and training
 GRID = CONFIG.home.grid.reading_grid()  # the grid every reading lies on
@@ -117,7 +122,8 @@ print(GRID)
 #
 # One refinement: the home can only be at grid points, so a reading is the Gaussian draw
 # *rounded to the grid* (and clipped at the grid's ends). Its probability is the Gaussian mass of
-# its grid cell, `Phi((g + step/2 - mu) / sigma) - Phi((g - step/2 - mu) / sigma)`. Here are
+# its grid cell, `Phi((g + step/2 - mu) / sigma) - Phi((g - step/2 - mu) / sigma)`, where `Phi`
+# is the standard normal distribution function and `step` the grid spacing. Here are
 # those probabilities for a preferred temperature of 23.3 °C at four spreads, beside the
 # Gaussian *density* at 23.3 °C:
 
@@ -159,17 +165,32 @@ PRIOR = PreferencePrior(std_floor=(0.0, 0.0))  # no floor under sigma: readings 
 activity = np.repeat([0, 1, 2], 40)[None, :]  # (1 episode, 120 steps)
 template = episode_batch(activity, np.zeros(activity.shape), np.zeros(activity.shape))
 model_kwargs = dict(n_occupants=2, n_activities=3, prior=PRIOR, grid=GRID, observed=False)
+wrappers = (dist.ExpandedDistribution, dist.Independent, dist.MaskedDistribution)
+
+
+def distribution_name(fn):
+    """The distribution inside numpyro's plate, event and mask wrappers."""
+    while isinstance(fn, wrappers):
+        fn = fn.base_dist
+    return type(fn).__name__
+
+
 trace = numpyro.handlers.trace(numpyro.handlers.seed(occupant_model, jax.random.key(0)))
 for name, site in trace.get_trace(template, **model_kwargs).items():
     if site["type"] == "sample":
         kind = "observed" if site["is_observed"] else "latent"
-        print(f"{name:17s} {kind:9s} {type(site['fn']).__name__:28s} shape {site['value'].shape}")
+        print(
+            f"{name:17s} {kind:7s} {distribution_name(site['fn']):26s} shape {site['value'].shape}"
+        )
 
 # %% [markdown]
-# Four latent preference arrays of shape (occupants, activities), one identity per episode, and
-# two reading sites of shape (episodes, steps). numpyro can also report which site depends on
-# which. Its `render_model` would draw this as a graph but needs the `graphviz` package, which is
-# not installed here, so we print the relations it is drawn from:
+# Four preference arrays of shape (occupants, activities), the spreads drawn from a Normal
+# truncated at the floor (`LeftTruncatedDistribution`), one identity per episode, and two
+# reading sites of shape (episodes, steps). The readings are latent here because we asked the
+# model to draw them (`observed=False`); section 3 conditions on real ones. numpyro can also
+# report which site depends on which. Its `render_model` would draw this as a graph but needs
+# the `graphviz` package, which is not installed here, so we print the relations it is drawn
+# from:
 
 # %%
 relations = get_model_relations(occupant_model, (template,), model_kwargs)
@@ -209,7 +230,7 @@ def end_shares(readings, variable):
 
 def plot_prior_predictive(draws, title):
     """Prior preference means and prior predictive readings, against the home's grid."""
-    fig, axes = plt.subplots(1, 3, figsize=(14, 3.5))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.5), layout="constrained")
     axes[0].hist(np.ravel(draws["temperature_mean"]), bins=60, color="tab:gray")
     axes[0].axvspan(GRID.low[0], GRID.high[0], color="tab:green", alpha=0.15, label="home's range")
     axes[0].set(xlabel="preferred temperature mu_T (°C)", ylabel="prior draws", title="mu_T")
@@ -272,11 +293,11 @@ with tempfile.TemporaryDirectory() as folder:
 print(f"{log.n_rows} rows, {int(log.valid.sum())} valid")
 
 # %% [markdown]
-# The first steps of episode 0: occupant a presses `incT` from the reset point (18 °C) up to
-# 23 °C; those rows have `valid = 0` (the occupant is changing TH, not accepting it). From then
-# on it presses `continue` and every row is a reading of its preference. `step_log_to_episodes`
-# keeps the valid rows of each episode and pads them into one `EpisodeBatch`: arrays of shape
-# (episodes, steps) with a `mask` that is True at real readings.
+# In the rows printed, occupant a presses `incT` from the reset point (18 °C) until the room is
+# warm enough; those rows have `valid = 0` (the occupant is changing TH, not accepting it). From
+# then on it presses `continue`, and every such row is a reading of its preference.
+# `step_log_to_episodes` keeps the valid rows of each episode and pads them into one
+# `EpisodeBatch`: arrays of shape (episodes, steps) with a `mask` that is True at real readings.
 
 # %%
 episodes, episode_ids, labels = step_log_to_episodes(log)
@@ -295,12 +316,20 @@ for row, (episode, label) in enumerate(zip(episode_ids, labels, strict=True)):
         points, counts = np.unique(values, return_counts=True)
         cells.append(" ".join(f"{p:g}x{c}" for p, c in zip(points, counts, strict=True)))
     print(f"{episode:7d} {label:8s} | {' | '.join(cells)}")
+settled = []  # the one temperature of each (episode, activity)
+for row in range(len(episode_ids)):
+    values = [temperature[row][mask[row] & (activity[row] == k)] for k in range(3)]
+    assert all(v.size == 40 and np.unique(v).size == 1 for v in values), "a change mid-activity"
+    settled.append([v[0] for v in values])
+assert all(t[0] > max(t[1], t[2]) for t in settled), "activity 0 is not the warmest"
+assert np.all(np.asarray(episodes.humidity)[mask] == 50.0)
 
 # %% [markdown]
 # In each activity an occupant settles on one temperature and stays there for all 40 of the
-# activity's valid steps; activity 0 is the warmest. Which temperature it settles on changes a
-# little from day to day, because its clothing does (notebook 01). Humidity is always 50 %RH:
-# these occupants hardly feel it and never press the humidity buttons.
+# activity's valid steps, and activity 0 is the warmest (the asserts check both). Which
+# temperature it settles on changes a little from day to day, because its clothing does
+# (notebook 01). Humidity is always 50 %RH, the reset value: these occupants hardly feel it and
+# leave it alone.
 #
 # *Conditioning* the model on the log means running the same function with these episodes and
 # `observed=True` (the default): the reading sites are then no longer drawn but fixed to the
@@ -379,7 +408,7 @@ def project_log_likelihood(n):
     return episode_log_likelihood(pool.preferences, first_readings(episode_0, n), GRID)[0]
 
 
-truncated = jax.vmap(project_log_likelihood)(counts)
+truncated = jax.jit(jax.vmap(project_log_likelihood))(counts)
 np.testing.assert_allclose(joint, np.log(0.5) + truncated, rtol=1e-4, atol=1e-4)
 project_posterior = jnp.exp(identity_log_posterior(truncated))
 np.testing.assert_allclose(posterior, project_posterior, atol=1e-5)
@@ -387,7 +416,7 @@ print(f"enumeration == the project's posterior over z, for all {len(counts)} pre
 
 # %%
 log_odds = np.asarray(joint[:, 0] - joint[:, 1])  # log p(z = a, ...) - log p(z = b, ...)
-fig, (left, right) = plt.subplots(1, 2, figsize=(12, 3.4))
+fig, (left, right) = plt.subplots(1, 2, figsize=(12, 3.4), layout="constrained")
 first = counts <= 20
 left.plot(counts[first], posterior[first, 0], "-", color="tab:blue", label="numpyro enumeration")
 left.plot(
@@ -408,7 +437,7 @@ left.legend(loc="lower right")
 right.plot(counts, log_odds, color="tab:blue")
 right.set(
     xlabel="valid readings seen",
-    ylabel="log p(a | readings) / p(b | readings)",
+    ylabel="log odds of a against b",
     title="the whole episode: log odds",
 )
 fig.suptitle(f"Who is home? Episode {episode_ids[0]}, truly occupant {labels[0]}")
@@ -421,7 +450,9 @@ plt.show()
 # they settle on the same one. A handful of readings is enough to be nearly sure (left). The
 # home's online belief filter computes exactly this, step by step (notebook 03).
 #
-# NUTS cannot sample a discrete `z`. So for fitting, the model sums it out *inside* the model:
+# NUTS moves through continuous parameters only, so it cannot sample `z` (numpyro could
+# enumerate it automatically with the `funsor` package, which is not installed here). For
+# fitting, the model sums it out itself:
 # `occupant_model(..., marginalize_identity=True)` replaces the site `z` by one factor per episode,
 # `logsumexp_i(log p(z = i) + log p(episode | z = i))`: the log of the denominator we just
 # normalised by. The posterior of `z` is then recovered afterwards, per posterior draw, by the
@@ -443,8 +474,8 @@ plt.show()
 # independent draws from the preference, yet the model counts each as new evidence; the
 # posterior gets sharper with every repeat, and NUTS slower. We keep every `STRIDE`-th valid
 # reading, 4 per activity and episode with `STRIDE = 10`: enough to tell the occupants apart,
-# quick to fit, and still an overstatement of the evidence (the predictive check below shows
-# it). `bayes-home diagnose` uses every reading.
+# quick to fit, and still four readings where the occupant made one choice. `bayes-home
+# diagnose` uses every reading.
 #
 # **Small runs.** The test suite runs this notebook with one short chain and few episodes. That
 # run is for speed only; do not trust its numbers. The defaults (two chains of 500 warm-up and
@@ -462,15 +493,24 @@ for name, n_activities, key in (("12d", 3, key_12d), ("4d", 1, key_4d)):
     divergent = int(trees[name]["sample_stats"]["diverging"].sum())
     print(f"{name}: {NUM_CHAINS} chain(s) x {NUM_DRAWS} draws, {divergent} divergent transitions")
 tree = trees["12d"]
-print(tree)
+for group, node in tree.children.items():
+    print(f"{group:15s} {', '.join(node.data_vars)}")
 
 # %% [markdown]
-# `to_datatree` returns an ArviZ 1.x `DataTree` (xarray's tree of datasets; ArviZ 0.x called it
-# `InferenceData`). Its groups: `posterior` (the four preference variables over
-# (chain, draw, occupant, activity), the sampler's own unconstrained sites, and
-# `identity_probability`, the enumerated posterior of each episode's occupant per draw),
-# `sample_stats` (step sizes, tree depths, divergences), `log_likelihood` (one value per episode
-# and draw, what LOO needs) and `observed_data`.
+# `to_datatree` returns an ArviZ 1.x `DataTree` (xarray's tree of datasets; ArviZ 0.x had its
+# own `InferenceData` class for this). Its groups, printed above: `posterior` (the four
+# preference variables over (chain, draw, occupant, activity); the two sites the ordered
+# temperature means are built from; and `identity_probability`, the enumerated posterior of each
+# episode's occupant at every draw), `sample_stats` (here the divergence flags),
+# `log_likelihood` (one value per episode and draw, what LOO needs) and `observed_data`.
+#
+# A *divergent transition* is a step where NUTS's numerical simulation of the trajectory broke
+# down, typically where the posterior bends sharply. Here that is near the grid's hard edges:
+# when every reading of an activity is one grid point, the likelihood drops steeply as soon as
+# the Gaussian leaks into the neighbouring cells. Divergences warn that the draws may miss the
+# posterior near such edges; the usual remedy is a smaller step size through a higher
+# `target_accept_prob` (a field of `NutsConfig`, 0.8 by default), at the price of longer
+# trajectories. The more of them (the counts are printed above), the more approximate the fit.
 #
 # ### Did it converge? r_hat and ESS
 #
@@ -497,10 +537,12 @@ print(f"max r_hat {worst_r_hat:.3f}, min ess_bulk {fewest_draws:.0f}")
 # about 1 %RH: a humidity cell is 5 %RH wide and every reading is 50, so any mean well inside
 # that cell explains them equally.
 #
-# The trace plot shows the draws themselves: one panel row per variable, one colour per
-# element (occupant, activity) and a line per chain; left the density of the draws, right the
-# draws in order. Healthy chains look like stationary noise around one level. A parameter whose
-# chains run at two different levels is what a large `r_hat` looks like.
+# The trace plot shows the draws themselves: one row per variable, one colour per element
+# (occupant, activity), solid and dashed lines for the chains; left the density of the draws,
+# right the draws in order, black ticks marking divergent transitions. Healthy chains look like
+# stationary noise around one level. One parameter whose chains run at two different levels is
+# what a large `r_hat` looks like; if the `max r_hat` printed above is far from 1, look for it
+# here, and the next section shows its cause.
 
 # %%
 plot_trace(tree)
@@ -578,12 +620,14 @@ print(f"{inside} of {total} grid points with data lie inside the replicates' 90 
 display(plot_grid_ppc(ppc))
 
 # %% [markdown]
-# Expect several bars outside their bands, most visibly in temperature. The cause is an
-# assumption of the model, not the sampler: it draws every reading independently, so in the
-# replicates the share at a grid point hardly varies. The occupant, though, picks its outfit per
-# day and then settles on *one* point for a whole activity, so the observed shares move in blocks
-# of whole episodes. A per-episode offset (a "day effect") would be the next model to try; the
-# README reports the same finding for `bayes-home diagnose`.
+# The title counts the grid points with data whose bar lies inside its band. Where a bar falls
+# outside, look at how the model could have made it: the model draws every reading
+# independently, so in the replicates the share at a grid point moves in small steps, one reading
+# at a time. The occupant, though, picks its outfit for the day and then settles on one point for
+# a whole activity, so the observed shares move in blocks of a whole episode's readings. Our 4
+# readings per activity and episode keep those blocks small; with all 40 (what
+# `bayes-home diagnose` fits) they dominate, and the README reports that check failing for this
+# reason. A per-episode offset (an "outfit of the day" effect) would be the next model to try.
 #
 # ### 12d against 4d: LOO
 #
@@ -598,52 +642,60 @@ loo_12d = arviz.loo(tree, var_name="episode_log_likelihood", pointwise=True)
 print(loo_12d)
 
 # %% [markdown]
-# Besides `elpd` and `se` it reports `p`, the effective number of parameters, and the Pareto
-# `k` of each episode: PSIS reweights the posterior draws to mimic leaving the episode out, and
-# `k` above about 0.7 means the reweighting cannot be trusted (an episode that pulls the
-# posterior strongly). With so few episodes and one occupant's whole evidence in each, high `k`
-# values are expected here: read the numbers as rough. `compare_representations` (that is
-# `arviz.compare`) puts both models side by side:
+# Besides `elpd` and `se` it reports `p_loo`, the effective number of parameters, and the Pareto
+# `k` of each episode: PSIS reweights the posterior draws to mimic refitting without that
+# episode, and `k` above about 0.7 means the reweighting cannot be trusted (the episode pulls the
+# posterior too hard; a `p_loo` near or above the model's real parameter count, 24 for 12d, is
+# the same warning). With so few episodes, each carrying a large share of an occupant's
+# evidence, bad `k` values are expected here: read the elpd as rough. `compare_representations`
+# (that is `arviz.compare`) puts both models side by side:
 
 # %%
 comparison = compare_representations(trees)
 display(comparison[["rank", "elpd", "se", "elpd_diff", "dse", "p", "weight"]].round(1))
 difference, difference_se = comparison.loc["4d", ["elpd_diff", "dse"]]
 assert comparison.index[0] == "12d", "LOO no longer prefers activity-specific preferences"
-print(f"12d predicts held-out episodes better by {abs(difference):.1f} ± {difference_se:.1f} elpd")
+print(f"12d predicts held-out episodes better by {-difference:.1f} ± {difference_se:.1f} elpd")
 
 # %% [markdown]
 # `elpd_diff` is each model's elpd minus the best one's, `dse` the standard error *of that
-# difference* (computed from the paired per-episode differences, so smaller than the two `se`
-# combined). A difference of several `dse` is a clear preference; within about 2 `dse`, the data
-# do not separate the models. Here 12d wins by far: one Gaussian per occupant must cover the warm
-# activity 0 and the cooler activities 1 and 2 at once, so its spread is wide and every reading
-# is less probable. `weight` is the stacking weight: how much each model would count in an
-# ensemble.
+# difference* (from the paired per-episode differences, so usually smaller than the two `se`
+# combined). A difference of several `dse` is a clear preference; within about 2 `dse` the data
+# do not separate the models. Here 12d ranks first (the `assert` checks it): one Gaussian per
+# occupant must cover the warm activity 0 and the cooler activities 1 and 2 at once, so its
+# spread is wide and each reading less probable. `weight` is the stacking weight, how much each
+# model would count in an ensemble of the two.
 #
 # ## Exercises
 #
-# 1. The 4d model is already fitted (`trees["4d"]`). Compare the posterior of occupant 0's
-#    `temperature_std` and `humidity_std` under 12d and 4d. Which one changes, and why?
+# 1. The 4d model is already fitted (`trees["4d"]`). Compare the posterior means of
+#    `temperature_std` and `humidity_std` under 12d and 4d, for both occupants. Which spread
+#    changes, and why? (Each model orders its own occupants by their activity-0 temperature, so
+#    occupant 0 need not be the same group of episodes in both.)
 # 2. Make the prior on the preferred values tighter: `PreferencePrior(mean_scale=(2.0, 5.0),
 #    std_floor=(0.0, 0.0))`. Draw the prior predictive again (`plot_prior_predictive` draws it, if
 #    you want to see it). What happens to the share of readings piled up at the grid's ends?
-# 3. Compute the enumerated identity posterior of the first episode of occupant b. After how many
-#    readings is the posterior above 0.99 for b?
+# 3. With the plug-in preferences of section 4, compute `p(z = b | whole episode)` by enumeration
+#    for every episode of occupant b. Which are recognised as b? Compare with their rows in the
+#    table of section 3.
 
 # %% tags=["solution"] jupyter={"source_hidden": true}
 # Solution to exercise 1
+spread = {}
 for variable in ("temperature_std", "humidity_std"):
     for name in ("12d", "4d"):
-        draws = trees[name]["posterior"][variable].sel(occupant=0)
-        means = np.round(draws.mean(("chain", "draw")).values, 2)
-        print(f"{variable:16s} {name}: posterior mean per activity {means}")
+        means = trees[name]["posterior"][variable].mean(("chain", "draw")).values
+        spread[variable, name] = means.mean()
+        print(f"{variable:16s} {name}: occupant 0 {means[0].round(2)}, 1 {means[1].round(2)}")
+assert spread["temperature_std", "4d"] > spread["temperature_std", "12d"]
 
 # %% [markdown]
-# The humidity spread is the same in both: every humidity reading is 50 %RH in every activity,
-# so merging the activities changes nothing. The temperature spread of 4d is several times
-# larger: its one Gaussian has to reach from activity 0's temperature to that of activities 1
-# and 2. That wider spread is what costs 4d its elpd in the LOO comparison.
+# The temperature spreads of 4d are larger, on average, than 12d's (the `assert` checks it): one
+# Gaussian per occupant has to reach from activity 0's temperature down to those of activities
+# 1 and 2. That wider spread makes each reading less probable, which is what costs 4d its elpd.
+# The humidity spreads tell little in either model: every reading is 50 %RH, and any spread up
+# to about 1 %RH keeps nearly all the mass in the 50 %RH cell, so the data cannot pin it down
+# and the differences you see are the width of a vague posterior.
 
 # %% tags=["solution"] jupyter={"source_hidden": true}
 # Solution to exercise 2
@@ -662,8 +714,15 @@ for name, draws in (("default", prior_draws), ("tight", tight_draws)):
 
 # %% tags=["solution"] jupyter={"source_hidden": true}
 # Solution to exercise 3
-first_b = labels.index("b")
-_, counts_b, _, posterior_b = enumerated_posterior(first_b)
-sure = int(counts_b[np.argmax(np.asarray(posterior_b[:, 1]) > 0.99)])
-print(f"episode {episode_ids[first_b]} (occupant b): p(z = b) > 0.99 after {sure} readings")
-print("p(z = b | whole episode) =", float(posterior_b[-1, 1]))
+for row in np.flatnonzero(np.array(labels) == "b"):
+    _, _, _, posterior_b = enumerated_posterior(int(row))
+    p_b = float(posterior_b[-1, 1])
+    print(f"episode {episode_ids[row]}: p(z = b | whole episode) = {p_b:.4f}")
+    assert p_b < 0.01 or p_b > 0.99, "an undecided episode"
+
+# %% [markdown]
+# Each answer is all but certain (near 0 or 1): with 120 readings, and plug-in spreads of only
+# 0.5 °C (the floor), one activity settled 1–2 °C away from an occupant's average weighs heavily
+# against it. An episode of b is recognised when its settled temperatures are closer to b's
+# averages than to a's; a day on which b settles where a usually does reads as a, with the same
+# certainty. The enumeration is only as right as the preferences plugged into it.
