@@ -52,6 +52,7 @@ __all__ = [
     "save_occupants",
     "config_differences",
     "schedule",
+    "stored_or_trained",
     "train_occupants",
     "training_disturbance",
 ]
@@ -331,23 +332,32 @@ def load_occupants(path: str | Path, expected: SimulationConfig | None = None) -
     )
 
 
+def stored_or_trained(
+    path: str | Path | None, seed: int, config: SimulationConfig, save: bool = True
+) -> TrainedOccupants:
+    """The occupants of ``config`` trained from ``seed``: read from ``path`` when it holds exactly
+    these, else trained and, with ``save``, written there (folder created, atomically)."""
+    path = None if path is None else Path(path)
+    if path is not None and path.exists():
+        stored = load_occupants(path)
+        if stored.config == config and stored.seed == seed:
+            return stored
+    trained = train_occupants(seed, config)
+    if path is not None and save:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        save_occupants(path, trained)
+    return trained
+
+
 def cached_occupants(seed: int, config: SimulationConfig, folder: str | Path) -> TrainedOccupants:
     """The occupants of ``config`` trained from ``seed``, read from ``folder`` when trained before.
 
     The file name holds the seed and a digest of the config (``occupants_seed0_<12 hex>.npz``), so
     every setting has its own file; a file whose stored config or seed differs is trained again
-    and overwritten. Training writes the file (and ``folder``) atomically.
+    and overwritten (``stored_or_trained``).
     """
     digest = hashlib.sha256(json.dumps(config.to_dict(), sort_keys=True).encode()).hexdigest()
-    path = Path(folder) / f"occupants_seed{seed}_{digest[:12]}.npz"
-    if path.exists():
-        stored = load_occupants(path)
-        if stored.config == config and stored.seed == seed:
-            return stored
-    trained = train_occupants(seed, config)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    save_occupants(path, trained)
-    return trained
+    return stored_or_trained(Path(folder) / f"occupants_seed{seed}_{digest[:12]}.npz", seed, config)
 
 
 def _flatten(values, prefix: str = "") -> dict[str, object]:

@@ -45,12 +45,7 @@ import jax.numpy as jnp
 
 from bayes_home.config import HomeConfig, TrainingConfig
 from bayes_home.devices import is_main_process, map_over_devices, shard_batch
-from bayes_home.occupants import (
-    TrainedOccupants,
-    load_occupants,
-    save_occupants,
-    train_occupants,
-)
+from bayes_home.occupants import TrainedOccupants, stored_or_trained
 from bayes_home.provenance import run_metadata, write_run_metadata
 from experiments.seeds import stream_keys, stream_seed
 from experiments.settings import (
@@ -155,14 +150,8 @@ def trained_occupants(
     ``seed``'s occupant stream; read from / written to ``cache`` when given."""
     simulation = occupant_simulation(settings, band, settings.letters[:n])
     path = None if cache is None else cache / occupant_cache_name(settings, band, n, seed)
-    if path is not None and path.exists():
-        stored = load_occupants(path)
-        if stored.config == simulation and stored.seed == seed:
-            return stored
-    trained = train_occupants(stream_seed("occupants", seed), simulation)
-    if path is not None and is_main_process():
-        save_occupants(path, trained)
-    return trained
+    own_seed = stream_seed("occupants", seed)
+    return stored_or_trained(path, own_seed, simulation, save=is_main_process())
 
 
 def first_occupants(trained: TrainedOccupants, n: int) -> TrainedOccupants:

@@ -9,7 +9,13 @@ from bayes_home.provenance import record_describes_log
 from inference.readings import reading_grid
 from models import ReadingGrid
 
-__all__ = ["READINGS", "add_readings_argument", "describe_readings", "readings_grid"]
+__all__ = [
+    "READINGS",
+    "add_readings_argument",
+    "describe_readings",
+    "readings_grid",
+    "recorded_home_grid",
+]
 
 READINGS = ("auto", "grid", "continuous")
 
