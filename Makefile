@@ -64,6 +64,8 @@ bench: $(STAMP)
 # make mutants: mutmut over the modules listed in pyproject.toml's [tool.mutmut], in a copy of the
 # working tree (.cache/mutation/, its mutants/ folder kept between runs: mutmut resumes and retests
 # only changed functions), at low priority. The surviving mutants go to .cache/mutation/survivors.txt.
+# In the copy, jitted functions are wrapped after their body instead of decorated: mutmut 3 does not
+# mutate decorated functions (scripts/undecorate_jit.py).
 MUTATION_DIR := .cache/mutation
 MUTATION_STAMP := $(VENV)/.mutation-installed
 MUTATION_WORKERS ?= 1
@@ -75,6 +77,7 @@ $(MUTATION_STAMP): $(STAMP)
 mutants: $(MUTATION_STAMP)
 	mkdir -p $(MUTATION_DIR)
 	git ls-files -co --exclude-standard | grep -v '^runs/' | tar -cf - -T - | tar -xf - -C $(MUTATION_DIR)
+	$(PY) scripts/undecorate_jit.py $(MUTATION_DIR)
 	cd $(MUTATION_DIR) && nice -n 19 $(abspath $(VENV))/bin/mutmut run --max-children $(MUTATION_WORKERS); \
 	  $(abspath $(VENV))/bin/mutmut results > survivors.txt; cat survivors.txt
 

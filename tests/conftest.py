@@ -64,3 +64,13 @@ def pytest_collection_modifyitems(config, items):
 def rng() -> np.random.Generator:
     """A seeded NumPy generator, fresh for every test."""
     return np.random.default_rng(20261213)
+
+
+@pytest.fixture(autouse=True)
+def fresh_jax_caches_for_mutation_stats():
+    """In ``make mutants``' first pass (mutmut's stats, ``MUTANT_UNDER_TEST=stats``) mutmut records
+    which tests call each function, and a jitted function is only called when it is traced: a test
+    that reuses an earlier test's compilation would not be recorded, and its mutants never run
+    against it. Empty JAX's caches before each test there (and nowhere else)."""
+    if os.environ.get("MUTANT_UNDER_TEST") == "stats":
+        jax.clear_caches()

@@ -3,7 +3,7 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy import stats
+from scipy import integrate, special, stats
 
 from inference import (
     KS_ALPHA_LSTM,
@@ -292,3 +292,202 @@ def test_bayes_rule_fresh_evidence_on_a_grid_equals_sequential_student_t_cells(p
     expected = 1.0 / (1.0 + np.exp(known - fresh))
     # float32 sums of ~60 log cell probabilities against float64 scipy
     assert score == pytest.approx(expected, abs=1e-4)
+
+
+# --- the rules' options and edges against scipy (found by mutation testing, make mutants) -----
+
+# An episode's summary against two pool entries; activity 1 has no valid reading, so only
+# activities 0 and 2 count. NumPy, not JAX, arrays: a JAX array made at import starts XLA's
+# threads in mutmut's forkserver, whose forks then deadlock (make mutants).
+EPISODE_SUMMARY = Preferences(
+    mean=np.array([[25.0, 46.0], [20.0, 40.0], [22.5, 50.0]], np.float32),
+    std=np.array([[1.5, 6.0], [1.0, 1.0], [0.6, 3.0]], np.float32),
+)
+EPISODE_COUNTS = np.array([12, 0, 9], np.int32)
+
+
+def scipy_js(law_a, law_b, grid_variable=None):
+    """Jensen-Shannon divergence (natural log) of two scipy normals: by adaptive quadrature, or
+    of their cell probabilities on ``HOME_GRID``'s variable ``grid_variable`` (ends censored)."""
+    if grid_variable is not None:
+        low, high, step = (
+            getattr(HOME_GRID, name)[grid_variable] for name in ("low", "high", "step")
+        )
+        points = np.arange(low, high + step / 2, step)
+        edges = np.concatenate([[-np.inf], points[:-1] + step / 2, [np.inf]])
+        p, q = np.diff(law_a.cdf(edges)), np.diff(law_b.cdf(edges))
+        m = (p + q) / 2
+        return 0.5 * (special.rel_entr(p, m).sum() + special.rel_entr(q, m).sum())
+
+    def integrand(x):
+        p, q = law_a.pdf(x), law_b.pdf(x)
+        m = (p + q) / 2
+        return 0.5 * ((p * np.log(p / m) if p > 0 else 0.0) + (q * np.log(q / m) if q > 0 else 0.0))
+
+    low = min(law_a.ppf(1e-12), law_b.ppf(1e-12))
+    high = max(law_a.isf(1e-12), law_b.isf(1e-12))
+    return integrate.quad(integrand, low, high, limit=200, points=[law_a.mean(), law_b.mean()])[0]
+
+
+@pytest.mark.parametrize(
+    ("method", "combine", "amplification", "grid"),
+    [("gaussian", "max", 2.0, None), ("algorithm1", "mean", 1.5, HOME_GRID)],
+)
+def test_jsd_rule_options_against_scipy(pool_12d, method, combine, amplification, grid):
+    """Each option reaches the divergence: amplification * sqrt(JS) per observed (activity,
+    variable), combined over them by ``combine``, the smallest over the pool."""
+    per_entry = []
+    for entry in range(2):
+        cells = [
+            amplification
+            * np.sqrt(
+                scipy_js(
+                    stats.norm(float(EPISODE_SUMMARY.mean[k, v]), float(EPISODE_SUMMARY.std[k, v])),
+                    stats.norm(float(pool_12d.mean[entry, k, v]), float(pool_12d.std[entry, k, v])),
+                    None if grid is None else v,
+                )
+            )
+            for k in (0, 2)  # the observed activities
+            for v in range(2)
+        ]
+        per_entry.append(max(cells) if combine == "max" else np.mean(cells))
+    decision = jsd_rule(
+        EPISODE_SUMMARY, EPISODE_COUNTS, pool_12d, tau=0.5, method=method, combine=combine,
+        amplification=amplification, grid=grid,
+    )  # fmt: skip
+    # float32 sums of 64-4096 terms against float64 quadrature; sqrt(JS) with JS > 0.01
+    assert float(decision.score) == pytest.approx(min(per_entry), abs=1e-5)
+    assert int(decision.closest) == int(np.argmin(per_entry))
+    assert bool(decision.is_new) == (min(per_entry) > 0.5)
+
+
+def test_jsd_rule_is_new_only_strictly_above_tau(pool_12d):
+    """ "New if the smallest divergence exceeds tau": at tau equal to it, known."""
+    score = float(jsd_rule(EPISODE_SUMMARY, EPISODE_COUNTS, pool_12d).score)
+    assert not bool(jsd_rule(EPISODE_SUMMARY, EPISODE_COUNTS, pool_12d, tau=score).is_new)
+    lower = float(np.nextafter(np.float32(score), np.float32(0.0)))
+    assert bool(jsd_rule(EPISODE_SUMMARY, EPISODE_COUNTS, pool_12d, tau=lower).is_new)
+
+
+def test_bayes_rule_default_prior_and_strict_threshold(pool_12d):
+    """Default concentration 1, both occupants seen once, no valid reading: P(new) = 1 / 3; and
+    ``is_new`` is P(new) strictly above ``threshold``."""
+    empty = (np.zeros(4, np.int32), np.full(4, 22.0), np.full(4, 50.0), np.zeros(4, bool))
+    decision = bayes_rule(*empty, pool_12d)
+    assert float(decision.score) == pytest.approx(1.0 / 3.0, rel=1e-6)  # float32 exp and log
+    score = float(decision.score)
+    assert not bool(bayes_rule(*empty, pool_12d, threshold=score).is_new)
+    lower = float(np.nextafter(np.float32(score), np.float32(0.0)))
+    assert bool(bayes_rule(*empty, pool_12d, threshold=lower).is_new)
+
+
+def scipy_log_evidence(episode, laws, grid=None, nig=None):
+    """log p(episode) from scipy, one reading at a time: under fixed normals ``laws[row][v]``, or
+    (``nig`` = loc, kappa, alpha, beta arrays (rows, 2)) under the Student-t predictive of a NIG
+    updated with each reading as an exact value. A row per activity, or one for all (4d);
+    on ``grid`` a reading scores its cell's probability (ends censored)."""
+    activity, temperature, humidity, valid = episode
+    if nig is not None:
+        loc, kappa, alpha, beta = (np.array(part, float) for part in nig)
+    rows = len(laws) if nig is None else loc.shape[0]
+    total = 0.0
+    for k, t, h, ok in zip(activity, temperature, humidity, valid, strict=True):
+        if not ok:
+            continue
+        row = k if rows > 1 else 0
+        for v, x in enumerate((float(t), float(h))):
+            if nig is None:
+                law = laws[row][v]
+            else:
+                c = (row, v)
+                scale = np.sqrt(beta[c] * (kappa[c] + 1) / (alpha[c] * kappa[c]))
+                law = stats.t(df=2 * alpha[c], loc=loc[c], scale=scale)
+                new_kappa = kappa[c] + 1
+                beta[c] += kappa[c] * (x - loc[c]) ** 2 / (2 * new_kappa)
+                loc[c] = (kappa[c] * loc[c] + x) / new_kappa
+                kappa[c], alpha[c] = new_kappa, alpha[c] + 0.5
+            if grid is None:
+                total += law.logpdf(x)
+            else:
+                low, high, step = grid.low[v], grid.high[v], grid.step[v]
+                lower = -np.inf if x - step / 2 <= low else x - step / 2
+                upper = np.inf if x + step / 2 >= high else x + step / 2
+                total += np.log(law.cdf(upper) - law.cdf(lower))
+    return total
+
+
+def prior_nig(config, rows):
+    """``config.prior.nig()`` as float64 arrays (rows, 2): loc, kappa, alpha, beta."""
+    return [np.array(np.broadcast_to(p, (rows, 2)), float) for p in config.prior.nig()]
+
+
+def entry_nig(config, mean, std, rows):
+    """The NIG of a pool entry: ``config.prior.nig()`` updated with ``pseudo_count`` readings of
+    that mean and population sd (sd floored by ``config.floor``)."""
+    loc0, kappa0, alpha0, beta0 = prior_nig(config, rows)
+    count = config.pseudo_count
+    std = np.maximum(std, config.floor)
+    kappa = kappa0 + count
+    loc = (kappa0 * loc0 + count * mean) / kappa
+    beta = beta0 + count * std**2 / 2 + kappa0 * count * (mean - loc0) ** 2 / (2 * kappa)
+    return loc, kappa, alpha0 + count / 2, beta
+
+
+@pytest.mark.parametrize(
+    ("case", "config"),
+    [
+        ("12d conjugate", FilterConfig(likelihood="conjugate", pseudo_count=6.0)),
+        ("12d plug-in, grid, an sd below the floor", FilterConfig(grid=HOME_GRID)),
+        ("4d plug-in", FilterConfig()),
+    ],
+)
+def test_bayes_rule_log_odds_equal_scipy_evidences(pool_12d, case, config):
+    """One known occupant, seen once, concentration 1: log P(new | e) - log P(known | e) is the
+    fresh occupant's log evidence (the prior NIG's sequential Student-t predictives) minus the
+    known's (its normals, floored by ``config.floor``, or its NIG's predictives), both scipy."""
+    rows = 1 if case.startswith("4d") else 3
+    mean = np.asarray(pool_12d.mean[0, :rows], float)
+    std = np.asarray(pool_12d.std[0, :rows], float)
+    if "floor" in case:
+        std[0, 1] = 0.6  # humidity of activity 0: below STD_FLOOR's 1 %RH, kept on a grid
+    one = Preferences(jnp.asarray(mean[None], jnp.float32), jnp.asarray(std[None], jnp.float32))
+    episode = sample_episode(np.random.default_rng(9), one, 0, n_steps=30)
+    if config.grid is not None:
+        episode = on_home_grid(episode)
+    episode = (episode[0], episode[1] + 0.7, episode[2], episode[3])  # 0.7 degC warmer than it
+    score = float(bayes_rule(*episode, one, config=config).score)
+    fresh = scipy_log_evidence(episode, None, config.grid, prior_nig(config, rows))
+    if config.likelihood == "conjugate":
+        known = scipy_log_evidence(episode, None, config.grid, entry_nig(config, mean, std, rows))
+    else:
+        floored = np.maximum(std, config.floor)
+        laws = [[stats.norm(mean[k, v], floored[k, v]) for v in range(2)] for k in range(rows)]
+        known = scipy_log_evidence(episode, laws, config.grid)
+    # P(new) neither underflows nor rounds to 1 in float32: its log odds can be measured
+    assert -80.0 < fresh - known < 12.0
+    # float32 sums of ~50 log densities or cell probabilities against float64 scipy
+    assert np.log(score) - np.log1p(-score) == pytest.approx(fresh - known, abs=2e-3)
+
+
+def test_ks_rule_components_with_only_the_first_step_kept(rng):
+    """The last kept step is step 0 when it is the only one kept (episode and stored entry)."""
+    components = 30
+    pool = embedding_episodes(rng, [0.4], components=components)
+    episode = embedding_episodes(rng, [0.0], components=components)[0]
+    first_only = np.arange(KS_STEPS) == 0
+    episode[1:] = HUGE  # steps not kept: would reject the test if one were used
+    pool[0, 1:] = -HUGE
+    decision = ks_rule(episode, first_only, pool, first_only[None], samples="components")
+    _, p_value = asymptotic_ks(episode[0], pool[0, 0])
+    assert 10 ** -float(decision.score) == pytest.approx(p_value, rel=1e-4)  # as above
+
+
+@pytest.mark.parametrize("samples", ["steps", "components"])
+def test_ks_rule_p_at_alpha_is_new(rng, samples):
+    """ "p <= alpha means a different occupant": an episode identical to its stored one has
+    p = 1, so it is known below alpha = 1 and new at alpha = 1."""
+    pool = embedding_episodes(rng, [0.0])
+    kept = np.ones(KS_STEPS, bool)
+    known = ks_rule(pool[0], kept, pool, all_kept(1), alpha=0.999, samples=samples)
+    assert float(known.score) == 0.0 and not bool(known.is_new)  # -log10 p = 0: p = 1
+    assert bool(ks_rule(pool[0], kept, pool, all_kept(1), alpha=1.0, samples=samples).is_new)
