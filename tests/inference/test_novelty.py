@@ -16,6 +16,7 @@ from inference import (
     moments_from_observations,
     moments_to_preferences,
 )
+from inference.divergences import ALGORITHM1_GRID_SIZE, ALGORITHM1_GRID_WIDTH
 from models import Preferences, ReadingGrid
 from tests.inference.conftest import sample_episode
 
@@ -491,3 +492,78 @@ def test_ks_rule_p_at_alpha_is_new(rng, samples):
     known = ks_rule(pool[0], kept, pool, all_kept(1), alpha=0.999, samples=samples)
     assert float(known.score) == 0.0 and not bool(known.is_new)  # -log10 p = 0: p = 1
     assert bool(ks_rule(pool[0], kept, pool, all_kept(1), alpha=1.0, samples=samples).is_new)
+
+
+# --- mutation testing of novelty.py alone (issue 16) ----------------------------------------------
+
+# One activity, two pool entries. The episode's sds (0.006 degC, 0.05 %RH) are narrower than the
+# step of Algorithm 1's grid (512 points over +/- 6 sds of both, about 0.02 degC and 0.19 %RH
+# here), so its discretised JS is off the exact one by about 1e-3: the two methods can be told
+# apart. NumPy arrays (see EPISODE_SUMMARY).
+NARROW_EPISODE = Preferences(
+    mean=np.array([[22.0, 50.0]], np.float32), std=np.array([[0.006, 0.05]], np.float32)
+)
+NARROW_COUNTS = np.array([7], np.int32)
+WIDE_POOL = Preferences(
+    mean=np.array([[[22.3, 48.0]], [[21.0, 55.0]]], np.float32),
+    std=np.array([[[1.0, 8.0]], [[1.5, 6.0]]], np.float32),
+)
+
+
+def numpy_algorithm1(law_a, law_b):
+    """The paper's Algorithm 1 in NumPy: sqrt of the discrete JS (natural log) of both densities
+    on ALGORITHM1_GRID_SIZE evenly spaced points over mean -/+ ALGORITHM1_GRID_WIDTH sd of both,
+    each normalised to sum to 1."""
+    width = ALGORITHM1_GRID_WIDTH
+    low = min(law_a.mean() - width * law_a.std(), law_b.mean() - width * law_b.std())
+    high = max(law_a.mean() + width * law_a.std(), law_b.mean() + width * law_b.std())
+    points = np.linspace(low, high, ALGORITHM1_GRID_SIZE)
+    p, q = law_a.pdf(points), law_b.pdf(points)
+    p, q = p / p.sum(), q / q.sum()
+    m = (p + q) / 2
+    return np.sqrt(0.5 * (special.rel_entr(p, m).sum() + special.rel_entr(q, m).sum()))
+
+
+def test_jsd_rule_default_is_algorithm1_and_gaussian_is_the_exact_js():
+    """The default (Algorithm 1, mean over the observed cells, amplification 1) matches a NumPy
+    Algorithm 1, and ``method="gaussian"`` the exact JS by scipy quadrature, on an episode where
+    the two differ: the method reaches the divergence."""
+    laws = [
+        [
+            (
+                stats.norm(float(NARROW_EPISODE.mean[0, v]), float(NARROW_EPISODE.std[0, v])),
+                stats.norm(float(WIDE_POOL.mean[entry, 0, v]), float(WIDE_POOL.std[entry, 0, v])),
+            )
+            for v in range(2)
+        ]
+        for entry in range(2)
+    ]
+    algorithm1 = [np.mean([numpy_algorithm1(*pair) for pair in cells]) for cells in laws]
+    exact = [np.mean([np.sqrt(scipy_js(*pair)) for pair in cells]) for cells in laws]
+    # the case separates the methods: 8e-4 apart, 80 times the tolerance below
+    assert abs(min(algorithm1) - min(exact)) > 5e-4
+    default = jsd_rule(NARROW_EPISODE, NARROW_COUNTS, WIDE_POOL)
+    gaussian = jsd_rule(NARROW_EPISODE, NARROW_COUNTS, WIDE_POOL, method="gaussian")
+    # float32 grids and sums against float64 NumPy and quadrature (measured within 2e-7)
+    assert float(default.score) == pytest.approx(min(algorithm1), abs=1e-5)
+    assert float(gaussian.score) == pytest.approx(min(exact), abs=1e-5)
+    assert int(default.closest) == int(np.argmin(algorithm1))
+    assert int(gaussian.closest) == int(np.argmin(exact))
+
+
+def closest_of(rule, pool_12d):
+    """``closest`` of one rule's decision on a small case of its own."""
+    if rule == "jsd":
+        return jsd_rule(EPISODE_SUMMARY, EPISODE_COUNTS, pool_12d).closest
+    if rule == "bayes":
+        empty = (np.zeros(4, np.int32), np.full(4, 22.0), np.full(4, 50.0), np.zeros(4, bool))
+        return bayes_rule(*empty, pool_12d).closest
+    pool = embedding_episodes(np.random.default_rng(3), [3.0, 0.0])
+    return ks_rule(pool[1], np.ones(KS_STEPS, bool), pool, all_kept(2)).closest
+
+
+@pytest.mark.parametrize("rule", ["jsd", "bayes", "ks"])
+def test_every_rule_returns_its_closest_occupant_as_int32(pool_12d, rule):
+    """``closest`` is an int32 occupant index (NoveltyDecision), not a float holding an integer
+    value (``astype(None)`` would give float32)."""
+    assert closest_of(rule, pool_12d).dtype == jnp.int32
