@@ -24,10 +24,11 @@ from matplotlib.figure import Figure
 
 from inference.diagnostics import (
     CI_PROB,
-    PREFERENCE_VARIABLES,
     identity_log_posterior,
     occupant_log_likelihoods,
     posterior_preferences,
+    posterior_within_std,
+    summary_variables,
 )
 from models import EpisodeBatch, Preferences, ReadingGrid, occupant_model
 
@@ -55,12 +56,15 @@ def replicate_observations(
     identities: Array,
     episodes: EpisodeBatch,
     grid: ReadingGrid | None = None,
+    within_std=None,
 ) -> EpisodeBatch:
     """Readings replicated from the model: the episodes' activities and mask, the given
     ``identities`` (n_episodes,) and fixed ``preferences`` (n_occupants, n_activities, 2).
 
     The model's own observation sites, sampled (``observed=False``) with ``z`` conditioned;
-    on ``grid`` they are grid points (the discretised model).
+    on ``grid`` they are grid points (the discretised model). With ``within_std`` (2,) the
+    daily-aims model's: every episode draws new aims (new days of the same occupants, with the
+    episodes' activities), the readings scatter around them.
     """
     n_occupants, n_activities = preferences.mean.shape[:2]
     conditioned = numpyro.handlers.condition(occupant_model, {"z": jnp.asarray(identities)})
@@ -71,6 +75,8 @@ def replicate_observations(
         preferences=preferences,
         observed=False,
         grid=grid,
+        daily_aims=within_std is not None,
+        within_std=within_std,
     )
     return episodes._replace(
         temperature=trace["temperature"]["value"], humidity=trace["humidity"]["value"]
@@ -85,10 +91,16 @@ def _posterior_replicates(
     grid: ReadingGrid | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Replicated (temperature, humidity), each (num_replicates, n_episodes, n_steps): for
-    randomly chosen draws, ``z`` from its enumerated posterior, readings from the model."""
+    randomly chosen draws, ``z`` from its enumerated posterior, readings from the model (the
+    daily-aims model's if the tree is one: ``posterior_within_std``)."""
     preferences = posterior_preferences(tree)
     flat = Preferences(*(part.reshape(-1, *part.shape[2:]) for part in preferences))
-    log_identity = identity_log_posterior(occupant_log_likelihoods(flat, episodes, grid))
+    within_std = posterior_within_std(tree)
+    if within_std is not None:
+        within_std = jnp.asarray(within_std.reshape(-1, 2))
+    log_identity = identity_log_posterior(
+        occupant_log_likelihoods(flat, episodes, grid, within_std)
+    )
     key_draws, key_replicate = jax.random.split(key)
     n_draws = flat.mean.shape[0]
     chosen = jax.random.choice(key_draws, n_draws, (min(num_replicates, n_draws),), replace=False)
@@ -97,7 +109,10 @@ def _posterior_replicates(
         key_z, key_readings = jax.random.split(replicate_key)
         z = jax.random.categorical(key_z, jnp.asarray(log_identity)[draw])
         preferences_draw = Preferences(jnp.asarray(flat.mean)[draw], jnp.asarray(flat.std)[draw])
-        replicated = replicate_observations(key_readings, preferences_draw, z, episodes, grid)
+        within = None if within_std is None else within_std[draw]
+        replicated = replicate_observations(
+            key_readings, preferences_draw, z, episodes, grid, within
+        )
         return replicated.temperature, replicated.humidity
 
     keys = jax.random.split(key_replicate, chosen.shape[0])
@@ -115,7 +130,7 @@ def _figure_of(collection, title: str) -> Figure:
 def plot_trace(tree: xr.DataTree) -> Figure:
     """Trace and marginal density per chain of every preference variable."""
     collection = arviz.plot_trace_dist(
-        tree, var_names=list(PREFERENCE_VARIABLES), backend="matplotlib"
+        tree, var_names=summary_variables(tree), backend="matplotlib"
     )
     return _figure_of(collection, "NUTS traces (one line per chain)")
 
@@ -124,7 +139,7 @@ def plot_posterior(tree: xr.DataTree, ci_prob: float = CI_PROB) -> Figure:
     """Marginal posterior of every preference parameter with its HDI and mean."""
     collection = arviz.plot_dist(
         tree,
-        var_names=list(PREFERENCE_VARIABLES),
+        var_names=summary_variables(tree),
         ci_kind="hdi",
         ci_prob=ci_prob,
         point_estimate="mean",

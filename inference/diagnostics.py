@@ -49,6 +49,7 @@ from models import (
     Preferences,
     ReadingGrid,
     activity_index,
+    episode_aim_log_likelihood,
     episode_log_likelihood,
     occupant_model,
 )
@@ -58,7 +59,9 @@ __all__ = [
     "CI_PROB",
     "CONTINUOUS",
     "IDENTITY_VARIABLE",
+    "INDEPENDENT",
     "PREFERENCE_VARIABLES",
+    "WITHIN_VARIABLES",
     "DiagnosticsResult",
     "NutsConfig",
     "compare_representations",
@@ -68,8 +71,10 @@ __all__ = [
     "marginal_episode_log_likelihood",
     "occupant_log_likelihoods",
     "posterior_preferences",
+    "posterior_within_std",
     "preference_summary",
     "run_diagnostics",
+    "summary_variables",
     "to_datatree",
 ]
 
@@ -77,12 +82,14 @@ __all__ = [
 CHAIN_METHODS = ("sequential", "vectorized")
 CI_PROB = 0.94  # [choice] credible interval of summaries and plots (ArviZ's former default)
 PREFERENCE_VARIABLES = ("temperature_mean", "temperature_std", "humidity_mean", "humidity_std")
+WITHIN_VARIABLES = ("temperature_within_std", "humidity_within_std")  # daily-aims model only
 IDENTITY_VARIABLE = "identity_probability"
 _INIT_JITTER = 0.05  # relative spread of the chains' starting points around the data-driven one
 # [choice] (°C, %RH) smallest starting sd when the prior has no floor (grid readings): a tenth of
 # the home's steps; readings of one value would otherwise start a chain at sd 0, log(0) = -inf.
 _START_STD = (0.1, 0.5)
 CONTINUOUS = "12d continuous"  # the LOO table's name of the continuous model beside a grid's
+INDEPENDENT = "12d independent"  # the grid model whose readings are independent (no daily aims)
 
 
 @dataclass(frozen=True)
@@ -116,13 +123,15 @@ class NutsConfig:
 
 class DiagnosticsResult(NamedTuple):
     """What ``run_diagnostics`` derives: the 12d and 4d posteriors (ArviZ DataTrees), the 12d
-    ``summary`` table and the ``loo`` comparison table (pandas DataFrames)."""
+    ``summary`` table, the ``loo`` comparison table (pandas DataFrames), the grid, and every
+    fitted posterior by its name in the LOO table (``trees``)."""
 
     posterior: xr.DataTree
     posterior_4d: xr.DataTree
     summary: pd.DataFrame
     loo: pd.DataFrame
     grid: ReadingGrid | None = None  # the readings' grid the models were fitted on, if any
+    trees: Mapping[str, xr.DataTree] | None = None
 
 
 def _check_episodes(episodes: EpisodeBatch, n_occupants: int) -> None:
@@ -176,8 +185,9 @@ def _start_floor(prior: PreferencePrior) -> np.ndarray:
     return np.maximum(np.asarray(prior.std_floor), _START_STD)
 
 
-def _site_values(preferences: Preferences) -> dict[str, np.ndarray]:
-    """Constrained values of the model's latent sites (ordered variant) for ``preferences``."""
+def _site_values(preferences: Preferences, within_std=None) -> dict[str, np.ndarray]:
+    """Constrained values of the model's latent sites (ordered variant) for ``preferences``
+    (and, for the daily-aims model, its spread within a day ``within_std`` (2,))."""
     mean, std = np.asarray(preferences.mean), np.asarray(preferences.std)
     values = {
         "temperature_mean_ordered": mean[:, 0, 0],
@@ -187,13 +197,21 @@ def _site_values(preferences: Preferences) -> dict[str, np.ndarray]:
     }
     if mean.shape[1] > 1:
         values["temperature_mean_rest"] = mean[:, 1:, 0]
+    if within_std is not None:
+        values.update(zip(WITHIN_VARIABLES, np.asarray(within_std), strict=True))
     return values
 
 
 def _chain_initial_params(
-    key: Array, start: Preferences, model, episodes: EpisodeBatch, config: NutsConfig
+    key: Array,
+    start: Preferences,
+    model,
+    episodes: EpisodeBatch,
+    config: NutsConfig,
+    daily_aims: bool = False,
 ) -> dict[str, Array]:
-    """Unconstrained starting points, one jittered copy of ``start`` per chain.
+    """Unconstrained starting points, one jittered copy of ``start`` per chain; the daily-aims
+    model's spread within a day starts at ``_START_STD`` (readings of a day mostly repeat).
 
     With several chains every site has a leading chain axis; numpyro expects a single chain's
     starting point without one, so with ``num_chains == 1`` that chain's point is returned as is.
@@ -208,7 +226,8 @@ def _chain_initial_params(
         mean = np.asarray(start.mean) + _INIT_JITTER * std * noise_mean
         jittered_std = np.maximum(std * np.exp(_INIT_JITTER * noise_std), 1.05 * floor)
         order = np.argsort(mean[:, 0, 0], kind="stable")
-        values = _site_values(Preferences(mean=mean[order], std=jittered_std[order]))
+        within = np.asarray(_START_STD) if daily_aims else None
+        values = _site_values(Preferences(mean=mean[order], std=jittered_std[order]), within)
         per_chain.append(unconstrain_fn(model, (episodes,), {}, values))
     if config.num_chains == 1:
         return per_chain[0]
@@ -222,12 +241,15 @@ def fit_nuts(
     n_activities: int = N_ACTIVITIES,
     config: NutsConfig = NutsConfig(),
     grid: ReadingGrid | None = None,
+    daily_aims: bool = False,
 ) -> MCMC:
     """NUTS on the episodes with identities marginalised and occupants ordered; the fitted MCMC.
 
     ``n_activities`` is 3 (12d) or 1 (4d); ``grid``: the readings' grid (discretised
-    likelihood) or None (Gaussian densities). Raises ValueError on fewer episodes than occupants
-    or an episode without valid observations.
+    likelihood) or None (Gaussian densities); ``daily_aims``: each episode's activities have an
+    aim the readings scatter around (``models.aims``; needs ``grid``), else every reading is an
+    independent draw. Raises ValueError on fewer episodes than occupants or an episode without
+    valid observations.
     """
     _check_episodes(episodes, n_occupants)
     # Only the episodes are traced arguments (jit_model_args): a refit on other data of the same
@@ -240,10 +262,11 @@ def fit_nuts(
         marginalize_identity=True,
         order_occupants=True,
         grid=grid,
+        daily_aims=daily_aims,
     )
     key_init, key_run = jax.random.split(key)
     start = initial_preferences(episodes, n_occupants, n_activities, config.prior)
-    init_params = _chain_initial_params(key_init, start, model, episodes, config)
+    init_params = _chain_initial_params(key_init, start, model, episodes, config, daily_aims)
     mcmc = MCMC(
         NUTS(model, target_accept_prob=config.target_accept_prob),
         num_warmup=config.num_warmup,
@@ -271,20 +294,39 @@ def posterior_preferences(tree: xr.DataTree) -> Preferences:
     return Preferences(mean=stacked("mean"), std=stacked("std"))
 
 
+def posterior_within_std(tree: xr.DataTree) -> np.ndarray | None:
+    """The daily-aims model's spread within a day, (chain, draw, 2) (°C, %RH), or None for a
+    model without daily aims."""
+    posterior = tree["posterior"]
+    if WITHIN_VARIABLES[0] not in posterior.data_vars:
+        return None
+    return np.stack([posterior[name].values for name in WITHIN_VARIABLES], axis=-1)
+
+
 @functools.partial(jax.jit, static_argnames="grid")
-def _draw_log_likelihoods(flat: Preferences, episodes: EpisodeBatch, grid) -> Array:
-    """``episode_log_likelihood`` for each of the flattened draws, (n_draws, n_episodes, N)."""
-    return jax.vmap(episode_log_likelihood, in_axes=(0, None, None))(flat, episodes, grid)
+def _draw_log_likelihoods(flat: Preferences, episodes: EpisodeBatch, grid, within_std) -> Array:
+    """The model's per-episode, per-occupant log-likelihood for each of the flattened draws,
+    (n_draws, n_episodes, N): ``episode_aim_log_likelihood`` with ``within_std``
+    (n_draws, 2), ``episode_log_likelihood`` when it is None."""
+    if within_std is None:
+        return jax.vmap(episode_log_likelihood, in_axes=(0, None, None))(flat, episodes, grid)
+    return jax.vmap(episode_aim_log_likelihood, in_axes=(0, 0, None, None))(
+        flat, within_std, episodes, grid
+    )
 
 
 def occupant_log_likelihoods(
-    preferences: Preferences, episodes: EpisodeBatch, grid: ReadingGrid | None = None
+    preferences: Preferences,
+    episodes: EpisodeBatch,
+    grid: ReadingGrid | None = None,
+    within_std=None,
 ) -> Array:
     """Log-likelihood of each episode under each occupant, per posterior draw.
 
     ``preferences`` arrays (*draws, n_occupants, n_activities, 2); returns
-    (*draws, n_episodes, n_occupants), the model's ``episode_log_likelihood`` at every draw
-    (cell probabilities on ``grid``, densities without one).
+    (*draws, n_episodes, n_occupants), the model's episode log-likelihood at every draw (cell
+    probabilities on ``grid``, densities without one); with ``within_std`` (*draws, 2) the
+    daily-aims model's, aims integrated out.
     """
     mean = jnp.asarray(preferences.mean)
     std = jnp.asarray(preferences.std)
@@ -292,7 +334,9 @@ def occupant_log_likelihoods(
     flat = Preferences(
         mean=mean.reshape(-1, *mean.shape[-3:]), std=std.reshape(-1, *std.shape[-3:])
     )
-    log_likelihood = _draw_log_likelihoods(flat, episodes, grid)
+    if within_std is not None:
+        within_std = jnp.asarray(within_std).reshape(-1, 2)
+    log_likelihood = _draw_log_likelihoods(flat, episodes, grid, within_std)
     return log_likelihood.reshape(*draw_shape, *log_likelihood.shape[-2:])
 
 
@@ -320,7 +364,9 @@ def to_datatree(
     """ArviZ DataTree of a fitted ``fit_nuts``: posterior (the four preference variables over
     (occupant, activity), the sampler's own sites, and ``identity_probability`` over
     (episode, occupant)), sample stats, the per-episode ``log_likelihood`` and the observations
-    (``observed_data``: temperature, humidity NaN where not valid; activity).
+    (``observed_data``: temperature, humidity NaN where not valid; activity). A daily-aims fit
+    also holds its spread within a day (``WITHIN_VARIABLES``) and says so in the posterior's
+    attribute ``daily_aims`` (1, else 0).
 
     ``grid`` is the one the model was fitted on (recorded in the posterior's attributes);
     ``scoring_grid``, if given, is the grid whose cells the stored per-episode log-likelihood
@@ -337,7 +383,14 @@ def to_datatree(
     dims["temperature_mean_rest"] = ["occupant", "activity_rest"]
     coords["activity_rest"] = activity_coords[1:]
     tree = arviz.from_numpyro(mcmc, coords=coords, dims=dims)
-    per_occupant = occupant_log_likelihoods(posterior_preferences(tree), episodes, grid)
+    # ArviZ keeps numpyro's ``diverging`` a JAX array; as NumPy, xarray's reductions of it do not
+    # warn (int64 requested of a 32-bit JAX) each time a summary or plot counts divergences.
+    stats = tree["sample_stats"].to_dataset()
+    tree["sample_stats"] = xr.DataTree(
+        stats.assign({name: stats[name].copy(data=np.asarray(stats[name])) for name in stats})
+    )
+    within_std = posterior_within_std(tree)
+    per_occupant = occupant_log_likelihoods(posterior_preferences(tree), episodes, grid, within_std)
     identity = np.exp(np.asarray(identity_log_posterior(per_occupant)))
     posterior = tree["posterior"].to_dataset()
     posterior[IDENTITY_VARIABLE] = xr.DataArray(
@@ -348,6 +401,7 @@ def to_datatree(
     )
     if grid is not None:
         posterior.attrs["reading_grid"] = [*grid.low, *grid.high, *grid.step]
+    posterior.attrs["daily_aims"] = int(within_std is not None)
     tree["posterior"] = xr.DataTree(posterior)
     if scoring_grid is not None:
         per_occupant = occupant_log_likelihoods(posterior_preferences(tree), episodes, scoring_grid)
@@ -378,12 +432,20 @@ def to_datatree(
     return tree
 
 
+def summary_variables(tree: xr.DataTree) -> list[str]:
+    """The fitted model's parameters worth summarising: the preferences, and the spread within
+    a day for the daily-aims model."""
+    within = [name for name in WITHIN_VARIABLES if name in tree["posterior"].data_vars]
+    return [*PREFERENCE_VARIABLES, *within]
+
+
 def preference_summary(tree: xr.DataTree, ci_prob: float = CI_PROB) -> pd.DataFrame:
-    """ArviZ summary of the preference variables: mean, sd, HDI bounds, ESS (bulk, tail),
-    ``r_hat`` and Monte Carlo standard errors; one row per (variable, occupant, activity)."""
+    """ArviZ summary of the preference variables (and a daily-aims model's spread within a
+    day): mean, sd, HDI bounds, ESS (bulk, tail), ``r_hat`` and Monte Carlo standard errors; one
+    row per (variable, occupant, activity)."""
     return arviz.summary(
         tree,
-        var_names=list(PREFERENCE_VARIABLES),
+        var_names=summary_variables(tree),
         ci_prob=ci_prob,
         ci_kind="hdi",
         round_to="none",
@@ -406,8 +468,10 @@ def run_diagnostics(
 ) -> DiagnosticsResult:
     """Fit the 12d and the 4d model by NUTS, summarise the 12d one, compare both by LOO.
 
-    With ``grid`` both are the discretised models without an sd floor, and the continuous 12d
-    model (``config.prior``'s floor) is fitted as well and compared beside them.
+    With ``grid`` both are the discretised daily-aims models (``models.aims``) without an sd
+    floor; the discretised 12d model with independent readings (``INDEPENDENT``) and the
+    continuous 12d model (``CONTINUOUS``, ``config.prior``'s floor) are fitted as well and
+    compared beside them.
     """
     floor_free = dataclasses.replace(config.prior, std_floor=(0.0, 0.0))
     fitted = config if grid is None else dataclasses.replace(config, prior=floor_free)
@@ -415,11 +479,16 @@ def run_diagnostics(
     for key_fit, (name, n_activities) in zip(
         jax.random.split(key, len(REPRESENTATIONS)), REPRESENTATIONS.items(), strict=True
     ):
-        mcmc = fit_nuts(key_fit, episodes, n_occupants, n_activities, fitted, grid)
+        mcmc = fit_nuts(key_fit, episodes, n_occupants, n_activities, fitted, grid,
+                        daily_aims=grid is not None)  # fmt: skip
         trees[name] = to_datatree(mcmc, episodes, episode_ids, n_activities, grid)
     if grid is not None:
-        mcmc = fit_nuts(jax.random.fold_in(key, len(REPRESENTATIONS)), episodes, n_occupants,
-                        N_ACTIVITIES, config)  # fmt: skip
+        key_independent, key_continuous = (
+            jax.random.fold_in(key, len(REPRESENTATIONS) + i) for i in range(2)
+        )
+        mcmc = fit_nuts(key_independent, episodes, n_occupants, N_ACTIVITIES, fitted, grid)
+        trees[INDEPENDENT] = to_datatree(mcmc, episodes, episode_ids, N_ACTIVITIES, grid)
+        mcmc = fit_nuts(key_continuous, episodes, n_occupants, N_ACTIVITIES, config)
         trees[CONTINUOUS] = to_datatree(
             mcmc, episodes, episode_ids, N_ACTIVITIES, scoring_grid=grid
         )
@@ -429,4 +498,5 @@ def run_diagnostics(
         summary=preference_summary(trees["12d"]),
         loo=compare_representations(trees),
         grid=grid,
+        trees=trees,
     )

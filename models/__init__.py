@@ -1,5 +1,6 @@
 """numpyro generative models of occupant identity and thermal preferences (12d and 4d)."""
 
+from models.aims import AIM_NODES_PER_STEP, aim_log_likelihood, reading_counts
 from models.grid import (
     DiscretisedNormal,
     ReadingGrid,
@@ -21,6 +22,7 @@ from models.preferences import (
     PreferencePrior,
     Preferences,
     activity_index,
+    episode_aim_log_likelihood,
     episode_batch,
     episode_log_likelihood,
     floor_std,
@@ -33,6 +35,7 @@ from models.preferences import (
 )
 
 __all__ = [
+    "AIM_NODES_PER_STEP",
     "HUMIDITY",
     "N_ACTIVITIES",
     "N_VARIABLES",
@@ -47,10 +50,12 @@ __all__ = [
     "Preferences",
     "ReadingGrid",
     "activity_index",
+    "aim_log_likelihood",
     "discretised_normal_log_prob",
     "discretised_student_t_log_prob",
     "grid_index",
     "grid_point_log_probabilities",
+    "episode_aim_log_likelihood",
     "episode_batch",
     "episode_log_likelihood",
     "floor_std",
@@ -58,6 +63,7 @@ __all__ = [
     "observation_log_likelihood",
     "occupant_model",
     "pointwise_log_likelihood",
+    "reading_counts",
     "reading_log_prob",
     "validated_preferences",
 ]

@@ -32,6 +32,7 @@ from jax import Array
 from jax.scipy.special import gammaln, logsumexp
 from numpyro.distributions import constraints
 
+from models.aims import aim_log_likelihood, check_aims_grid, reading_counts
 from models.grid import (
     DiscretisedNormal,
     ReadingGrid,
@@ -53,6 +54,7 @@ __all__ = [
     "PreferencePrior",
     "Preferences",
     "activity_index",
+    "episode_aim_log_likelihood",
     "episode_batch",
     "episode_log_likelihood",
     "floor_std",
@@ -380,6 +382,36 @@ def _sample_preferences(
     return Preferences(mean=jnp.stack(means, axis=-1), std=jnp.stack(stds, axis=-1))
 
 
+def episode_aim_log_likelihood(
+    preferences: Preferences, within_std: Array, episodes: EpisodeBatch, grid: ReadingGrid
+) -> Array:
+    """Log-likelihood of each episode under each occupant in the daily-aims model (aims
+    integrated out, ``models.aims``), shape (n_episodes, n_occupants); ``within_std`` (2,)."""
+    mask = episodes.mask & jnp.isfinite(episodes.temperature) & jnp.isfinite(episodes.humidity)
+    readings = _observations(episodes.temperature, episodes.humidity, mask)
+    counts = reading_counts(episodes.activity, readings, mask, grid, N_ACTIVITIES)
+    rows = activity_index(jnp.arange(N_ACTIVITIES), preferences.mean.shape[-2])
+    within_std = jnp.asarray(within_std, jnp.result_type(float))
+    return aim_log_likelihood(preferences.mean, preferences.std, within_std, counts, grid, rows)
+
+
+def _sampled_aims(preferences: Preferences, z: Array, activity: Array) -> Array:
+    """Sites ``temperature_aim``, ``humidity_aim``: each episode's aim per activity, drawn from
+    its occupant's preference; returns each step's aim (n_episodes, n_steps, 2)."""
+    rows = activity_index(jnp.arange(N_ACTIVITIES), preferences.mean.shape[-2])
+    mean = preferences.mean[z[:, None], rows]  # (n_episodes, N_ACTIVITIES, 2)
+    std = preferences.std[z[:, None], rows]
+    aims = jnp.stack(
+        [
+            numpyro.sample(f"{name}_aim", dist.Normal(mean[..., v], std[..., v]).to_event(1))
+            for v, name in enumerate(("temperature", "humidity"))
+        ],
+        axis=-1,
+    )
+    step_activity = jnp.clip(jnp.asarray(activity, jnp.int32), 0, N_ACTIVITIES - 1)
+    return aims[jnp.arange(aims.shape[0])[:, None], step_activity]
+
+
 def occupant_model(
     episodes: EpisodeBatch,
     n_occupants: int,
@@ -391,6 +423,8 @@ def occupant_model(
     order_occupants: bool = False,
     observed: bool = True,
     grid: ReadingGrid | None = None,
+    daily_aims: bool = False,
+    within_std: Array | None = None,
 ) -> None:
     """numpyro model of preferences, episode identities and TH observations.
 
@@ -408,16 +442,34 @@ def occupant_model(
       readings (prior/posterior predictive checks; masked steps are sampled too).
     - ``n_activities = 1`` is the 4d model: every activity maps to row 0.
     - ``grid``: the readings lie on this grid, each a ``DiscretisedNormal``; None = continuous.
+    - ``daily_aims`` (needs ``grid``; ``models.aims``): each episode and activity has an aim, sites
+      ``temperature_aim`` and ``humidity_aim`` (n_episodes,) with event (N_ACTIVITIES,),
+      ``Normal(mu[z, k], sigma[z, k])``, and the readings scatter around it with the spread within
+      a day, sites ``temperature_within_std`` and ``humidity_within_std`` (HalfNormal of the
+      prior's ``std_scale``), or ``within_std`` (2,) fixed. Marginalised, the aims are integrated
+      out (``aim_log_likelihood``).
     """
     if preferences is None:
         preferences = _sample_preferences(n_occupants, n_activities, prior, order_occupants)
+    if daily_aims:
+        check_aims_grid(grid)
+        if within_std is None:
+            within_std = jnp.stack(
+                [
+                    numpyro.sample(f"{name}_within_std", dist.HalfNormal(prior.std_scale[v]))
+                    for v, name in enumerate(("temperature", "humidity"))
+                ]
+            )
     if identity_probs is None:
         identity_probs = jnp.full((n_occupants,), 1.0 / n_occupants)
     log_identity = jnp.log(identity_probs)
     n_episodes = episodes.activity.shape[0]
     with numpyro.plate("episodes", n_episodes, dim=-1):
         if marginalize_identity:
-            per_occupant = episode_log_likelihood(preferences, episodes, grid)
+            if daily_aims:
+                per_occupant = episode_aim_log_likelihood(preferences, within_std, episodes, grid)
+            else:
+                per_occupant = episode_log_likelihood(preferences, episodes, grid)
             numpyro.factor(
                 "episode_log_likelihood",
                 logsumexp(log_identity + per_occupant, axis=-1),
@@ -429,6 +481,9 @@ def occupant_model(
         rows = activity_index(episodes.activity, preferences.mean.shape[-2])
         mean = preferences.mean[z[:, None], rows]  # (n_episodes, n_steps, 2)
         std = preferences.std[z[:, None], rows]
+        if daily_aims:
+            mean, std = _sampled_aims(preferences, z, episodes.activity), within_std
+            std = jnp.broadcast_to(std, mean.shape)
         for v, name in enumerate(("temperature", "humidity")):
             if grid is None:
                 reading = dist.Normal(mean[..., v], std[..., v])

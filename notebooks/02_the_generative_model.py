@@ -625,9 +625,12 @@ display(plot_grid_ppc(ppc))
 # independently, so in the replicates the share at a grid point moves in small steps, one reading
 # at a time. The occupant, though, picks its outfit for the day and then settles on one point for
 # a whole activity, so the observed shares move in blocks of a whole episode's readings. Our 4
-# readings per activity and episode keep those blocks small; with all 40 (what
-# `bayes-home diagnose` fits) they dominate, and the README reports that check failing for this
-# reason. A per-episode offset (an "outfit of the day" effect) would be the next model to try.
+# readings per activity and episode keep those blocks small; with all 40 they dominate, and this
+# model fails the check (the README gives the figures). What passes it is the model with an
+# "aim of the day": `occupant_model(..., daily_aims=True)` (`models.aims`) draws, per episode and
+# activity, one aim from the occupant's preference and scatters that day's readings around it by
+# a spread within a day that NUTS fits too; 40 equal readings are then one choice, not 40.
+# `bayes-home diagnose` fits that model on grid readings, with this one beside it for LOO.
 #
 # ### 12d against 4d: LOO
 #

@@ -43,13 +43,17 @@ Writes into DIR (created if needed), all or nothing:
                  (readings on a grid: the share at each grid point against the replicates'
                  90% band; continuous readings: empirical CDFs)
   loo.csv        PSIS-LOO over episodes: 12d (per-activity) against 4d (one preference) model,
-                 and on a grid also the continuous Gaussian 12d model ("12d continuous")
+                 and on a grid also the 12d model of independent grid readings ("12d
+                 independent") and the continuous Gaussian 12d model ("12d continuous")
 
 Readings on a grid (the home's 1 °C and 5 %RH steps; --readings auto takes it from the log's
 run record LOG.run.json written by simulate, else finds it in the log: every value a whole
-number of steps apart, each repeated) are fitted with the
-discretised likelihood, each reading scored by the probability of its grid cell, and no sd
-floor; continuous readings keep the Gaussian density and its floor (0.5 °C, 1 %RH).
+number of steps apart, each repeated) are fitted with the daily-aims model and no sd floor:
+each episode's activity has an aim drawn from the occupant's preference (its sd: the spread
+between days), and the readings are grid cells around the aim (temperature_within_std,
+humidity_within_std: the spread within a day, in summary.csv), so a day of equal readings
+counts as one choice. Continuous readings keep independent Gaussian densities and their floor
+(0.5 °C, 1 %RH).
 
 The identities are unknown to the model (marginalised); occupants are ordered by their
 activity-0 mean temperature, so occupant 0 is the one preferring the coolest activity 0.
@@ -141,6 +145,7 @@ def run_diagnose(args: argparse.Namespace) -> int:
     print(f"\nmax r_hat {worst:.4f}: {verdict}")
     print(describe_readings(grid, source))
     if grid is not None:
+        print("model: daily aims (one aim per episode and activity, readings in cells around it)")
         inside, total = ppc_coverage(ppc)
         print(
             f"PPC: {inside} of {total} grid points with data ({inside / max(total, 1):.0%}) "

@@ -1,4 +1,5 @@
-"""Readings on a grid: finding a log's grid, and the discretised model's NUTS fit, PPC and LOO."""
+"""Readings on a grid: finding a log's grid, and the discretised daily-aims model's NUTS fit,
+PPC and LOO beside the independent-readings and the continuous model."""
 
 import jax
 import numpy as np
@@ -10,7 +11,7 @@ from inference.diagnostic_plots import (
     ppc_coverage,
     replicate_observations,
 )
-from inference.diagnostics import CONTINUOUS, NutsConfig, run_diagnostics
+from inference.diagnostics import CONTINUOUS, INDEPENDENT, NutsConfig, run_diagnostics
 from inference.readings import reading_grid
 from models import Preferences, ReadingGrid, episode_batch
 
@@ -23,9 +24,12 @@ MEAN = np.array(
         [[26.2, 50.0], [24.1, 55.0], [22.3, 50.0]],
     ]
 )
-# Temperature spread of about a grid step; humidity never leaves one grid point (sd ~0), as the
-# home's occupants, who are nearly indifferent to humidity, behave.
+# Aims spread between days by about a grid step in temperature; humidity never leaves one grid
+# point (sd ~0), as the home's occupants, who are nearly indifferent to humidity, behave. Within
+# a day the readings stay on the aim's point, as the home's settled occupants do (the fit of a
+# simulated log finds 0.01 °C): blocks of 20 equal readings, but for aims near a cell's edge.
 STD = np.broadcast_to(np.array([0.7, 0.05]), MEAN.shape)
+WITHIN_STD = np.array([0.01, 0.5])
 # Small chains: what is checked (floor-free sd, PPC, LOO order) is far beyond their noise.
 SMALL = NutsConfig(num_chains=1, num_draws=200, num_warmup=200)
 pytestmark = pytest.mark.filterwarnings("ignore:Estimated shape parameter of Pareto")
@@ -68,7 +72,9 @@ def grid_episodes():
     activity = np.repeat(np.arange(3), STEPS_PER_ACTIVITY)[None].repeat(N_EPISODES, 0)
     template = episode_batch(activity, np.zeros(activity.shape), np.zeros(activity.shape))
     preferences = Preferences(mean=MEAN, std=STD)
-    return replicate_observations(jax.random.key(3), preferences, LABELS, template, HOME_GRID)
+    return replicate_observations(
+        jax.random.key(3), preferences, LABELS, template, HOME_GRID, WITHIN_STD
+    )
 
 
 @pytest.fixture(scope="module")
@@ -82,29 +88,50 @@ def test_replicated_grid_readings_are_grid_points(grid_episodes):
         assert np.all(np.isin(values, HOME_GRID.points(v)))
 
 
-def test_grid_model_needs_no_floor(grid_result):
-    """Humidity never leaves its grid point: its sd posterior goes well below the continuous
-    model's 1 %RH floor, and the temperature sd is found near the truth (0.7 °C)."""
-    summary = grid_result.summary
-    humidity_std = summary.loc[[i for i in summary.index if i.startswith("humidity_std")], "mean"]
-    assert humidity_std.max() < 0.6  # a point mass's sd is bounded by the cell, not by a floor
-    temperature_std = summary.loc[
-        [i for i in summary.index if i.startswith("temperature_std")], "mean"
+def test_the_days_are_blocks_of_repeated_readings(grid_episodes):
+    """The fixture is what the home logs: most (episode, activity) readings on one point."""
+    temperature = np.asarray(grid_episodes.temperature)
+    activity = np.asarray(grid_episodes.activity)
+    points_per_day = [
+        np.unique(temperature[e][activity[e] == k]).size
+        for e in range(N_EPISODES)
+        for k in range(3)
     ]
-    # 320 readings of each occupant: the sd of each (occupant, activity) within ~30 %
-    np.testing.assert_allclose(temperature_std, 0.7, rtol=0.3)
+    assert np.mean(np.equal(points_per_day, 1)) > 0.9
+
+
+def _means(summary, prefix):
+    return summary.loc[[i for i in summary.index if i.startswith(prefix)], "mean"]
+
+
+def test_grid_model_needs_no_floor(grid_result):
+    """Humidity never leaves its grid point: its sd posteriors (between and within days) lie
+    mostly below the continuous model's 1 %RH floor, which a floored model cannot do; the
+    temperature sd between days is found near the truth (0.7 °C) and the spread within a day
+    near 0."""
+    summary = grid_result.summary
+    # 8 days in one 5 %RH cell say only that the sd between days is small against the cell: the
+    # likelihood is flat up to about 1 %RH, so the posterior is the prior cut there (means ~0.6).
+    between = grid_result.posterior["posterior"]["humidity_std"].median(("chain", "draw"))
+    assert float(between.max()) < 1.0
+    assert _means(summary, "humidity_within_std").max() < 0.6
+    # 8 days per (occupant, activity): each sd is a loose estimate, their mean within ~30 %
+    assert _means(summary, "temperature_std").mean() == pytest.approx(0.7, rel=0.3)
+    assert _means(summary, "temperature_within_std").max() < 0.2
     recorded = grid_result.posterior["posterior"].attrs["reading_grid"]
     assert list(recorded) == [*HOME_GRID.low, *HOME_GRID.high, *HOME_GRID.step]
 
 
-def test_loo_compares_the_discretised_and_the_continuous_model(grid_result):
-    """On grid data the discretised 12d model predicts the readings better than the continuous
-    one (whose densities are scored as cell probabilities), by many standard errors."""
+def test_loo_prefers_the_daily_aims_model(grid_result):
+    """On days of repeated grid readings the discretised daily-aims 12d model predicts the
+    episodes better than the discretised model of independent readings and the continuous one
+    (whose densities are scored as cell probabilities), by many standard errors."""
     loo = grid_result.loo
-    assert set(loo.index) == {"12d", "4d", CONTINUOUS}
+    assert set(loo.index) == {"12d", "4d", INDEPENDENT, CONTINUOUS}
+    assert set(grid_result.trees) == set(loo.index)
     assert loo.index[0] == "12d"
-    difference = loo.loc[CONTINUOUS, "elpd_diff"]
-    assert difference < -4 * loo.loc[CONTINUOUS, "dse"]
+    for other in (INDEPENDENT, CONTINUOUS):
+        assert loo.loc[other, "elpd_diff"] < -4 * loo.loc[other, "dse"]
 
 
 def test_grid_ppc_covers_the_observed_shares(grid_result, grid_episodes):
