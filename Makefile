@@ -65,10 +65,12 @@ bench: $(STAMP)
 # working tree (.cache/mutation/, its mutants/ folder kept between runs: mutmut resumes and retests
 # only changed functions), at low priority. The surviving mutants go to .cache/mutation/survivors.txt.
 # In the copy, jitted functions are wrapped after their body instead of decorated: mutmut 3 does not
-# mutate decorated functions (scripts/undecorate_jit.py).
+# mutate decorated functions (scripts/prepare_mutation_copy.py). MUTATE=inference/filter.py (a
+# space-separated list) mutates only those of the listed modules.
 MUTATION_DIR := .cache/mutation
 MUTATION_STAMP := $(VENV)/.mutation-installed
 MUTATION_WORKERS ?= 1
+MUTATE ?=
 
 $(MUTATION_STAMP): $(STAMP)
 	$(PY) -m pip install --quiet -c constraints.txt -e '.[test,mutation]'
@@ -77,7 +79,7 @@ $(MUTATION_STAMP): $(STAMP)
 mutants: $(MUTATION_STAMP)
 	mkdir -p $(MUTATION_DIR)
 	git ls-files -co --exclude-standard | grep -v '^runs/' | tar -cf - -T - | tar -xf - -C $(MUTATION_DIR)
-	$(PY) scripts/undecorate_jit.py $(MUTATION_DIR)
+	$(PY) scripts/prepare_mutation_copy.py $(MUTATION_DIR) $(MUTATE)
 	cd $(MUTATION_DIR) && nice -n 19 $(abspath $(VENV))/bin/mutmut run --max-children $(MUTATION_WORKERS); \
 	  $(abspath $(VENV))/bin/mutmut results > survivors.txt; cat survivors.txt
 
