@@ -525,6 +525,18 @@ def test_the_entry_the_belief_settles_on_decides(expected_gain, params, solo):
     assert (belief < 1.0).any() and (expected == DEC_T).any() and (expected == SHS_NONE).any()
 
 
+def test_exploration_draws_every_action(shadow_episode, params, solo):
+    """With ε = 1 every proposal is a uniform draw over the five SHS actions, incT (index 0) and
+    ``none`` included; in shadow training the log holds the proposals, and they do not move the
+    occupant, so its valid steps are a fair sample of them. In n ≥ 50 uniform draws a given
+    action is missing with probability 0.8^n < 2e-5, and a share above 1/2 is rarer still."""
+    _, log = shadow_episode(jax.random.key(SEED), solo[0], params, 0, 1.0)
+    actions = np.asarray(log.shs_action)[np.asarray(log.valid)]
+    counts = np.bincount(actions, minlength=len(SHS_ACTIONS))
+    assert actions.size >= 50 and len(counts) == len(SHS_ACTIONS)
+    assert np.all(counts > 0) and counts.max() < actions.size / 2
+
+
 # ----------------------------------------------------------------------------------------------
 # run_poshs end to end
 
