@@ -20,6 +20,7 @@ from inference import (
     update_belief,
 )
 from models import (
+    STD_FLOOR,
     Preferences,
     ReadingGrid,
     episode_batch,
@@ -69,6 +70,12 @@ def test_plugin_filter_equals_numpyro_enumeration(pool_12d, run_filter, seed, n_
 
 def brute_force_plugin(pool, episode, floor):
     """Posterior of z under a uniform prior: products of scipy Normal densities (float64)."""
+    log_joint = brute_force_plugin_log_evidence(pool, episode, floor)
+    return np.exp(log_joint - np_logsumexp(log_joint))
+
+
+def brute_force_plugin_log_evidence(pool, episode, floor):
+    """Each occupant's log-likelihood of the episode: sums of scipy Normal log densities."""
     activity, temperature, humidity, valid = episode
     mean = np.asarray(pool.mean)
     std = np.maximum(np.asarray(pool.std), floor)
@@ -77,11 +84,18 @@ def brute_force_plugin(pool, episode, floor):
         if ok:
             log_joint += stats.norm.logpdf(t, mean[:, k, 0], std[:, k, 0])
             log_joint += stats.norm.logpdf(h, mean[:, k, 1], std[:, k, 1])
-    return np.exp(log_joint - np_logsumexp(log_joint))
+    return log_joint
 
 
 def brute_force_conjugate(pool, episode, config):
-    """Posterior of z with preferences integrated out: sequential scipy Student-t predictives.
+    """Posterior of z with preferences integrated out: sequential scipy Student-t predictives."""
+    log_joint = brute_force_conjugate_log_evidence(pool, episode, config)
+    return np.exp(log_joint - np_logsumexp(log_joint))
+
+
+def brute_force_conjugate_log_evidence(pool, episode, config):
+    """Each occupant's log marginal likelihood of the episode: the sum of its sequential scipy
+    Student-t predictives.
 
     Written independently of the library: the NIG update is done one observation at a time.
     """
@@ -111,7 +125,7 @@ def brute_force_conjugate(pool, episode, config):
             loc[cell] = (kappa[cell] * loc[cell] + x) / new_kappa
             kappa[cell] = new_kappa
             alpha[cell] = alpha[cell] + 0.5
-    return np.exp(log_joint - np_logsumexp(log_joint))
+    return log_joint
 
 
 @pytest.mark.parametrize("likelihood", ["plugin", "conjugate"])
@@ -213,6 +227,29 @@ def test_single_invalid_step_is_identity(pool_12d):
             np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
 
 
+def test_init_belief_prior_is_the_default_float_whatever_its_dtype(pool_12d, run_filter):
+    """A float16 log prior gives a float32 belief (the filter's carry), which filter_episode
+    accepts and which keeps the prior's odds (to float16 rounding)."""
+    log_prior = np.log(np.array([0.25, 0.75], np.float16))
+    state = init_belief(log_prior)
+    assert state.log_belief.dtype == jnp.float32
+    # float16 logs of 0.25 and 0.75: 3 decimal digits
+    np.testing.assert_allclose(np.asarray(belief_probabilities(state)), [0.25, 0.75], atol=1e-3)
+    episode = sample_episode(np.random.default_rng(23), pool_12d, occupant=0, n_steps=N_STEPS)
+    config = FilterConfig()
+    final, _ = run_filter(filter_params(pool_12d, config), *episode, config, state)
+    assert final.log_belief.dtype == jnp.float32
+    # Bayes' rule with this prior: float32 evidences (BELIEF_ATOL) and float16 prior rounding
+    log_joint = np.log([0.25, 0.75]) + brute_force_plugin_log_evidence(
+        pool_12d, episode, config.floor
+    )
+    np.testing.assert_allclose(
+        np.asarray(belief_probabilities(final)),
+        np.exp(log_joint - np_logsumexp(log_joint)),
+        atol=1e-3,
+    )
+
+
 def test_init_belief_prior_and_excluded_slots():
     state = init_belief(jnp.log(jnp.array([2.0, 6.0, 0.0])))
     np.testing.assert_allclose(
@@ -309,6 +346,12 @@ def test_grid_filter_equals_numpyro_enumeration(pool_12d, run_filter, n_activiti
 def brute_force_grid(pool, episode, config):
     """Posterior of z from scipy cell probabilities: Normal cells (plug-in) or sequential
     Student-t cells of the NIG updated with each reading as an exact value (conjugate)."""
+    log_joint = brute_force_grid_log_evidence(pool, episode, config)
+    return np.exp(log_joint - np_logsumexp(log_joint))
+
+
+def brute_force_grid_log_evidence(pool, episode, config):
+    """Each occupant's log probability of the episode's grid readings (as brute_force_grid)."""
     activity, temperature, humidity, valid = episode
     mean = np.asarray(pool.mean, dtype=float)
     std = np.maximum(np.asarray(pool.std, dtype=float), config.floor)
@@ -338,7 +381,7 @@ def brute_force_grid(pool, episode, config):
                     loc[c] = (kappa[c] * loc[c] + x) / new_kappa
                     kappa[c], alpha[c] = new_kappa, alpha[c] + 0.5
                 log_joint[i] += np.log(cell_probability(law, float(x), *limits))
-    return np.exp(log_joint - np_logsumexp(log_joint))
+    return log_joint
 
 
 @pytest.mark.parametrize("likelihood", ["plugin", "conjugate"])
@@ -351,11 +394,15 @@ def test_grid_filter_and_evidence_equal_brute_force(pool_12d, run_filter, likeli
     assert config.floor == (0.0, 0.0)  # on a grid no floor is needed
     params = filter_params(pool, config)
     final, beliefs = run_filter(params, *episode, config)
-    expected = brute_force_grid(pool, episode, config)
+    expected_log_evidence = brute_force_grid_log_evidence(pool, episode, config)
+    expected = np.exp(expected_log_evidence - np_logsumexp(expected_log_evidence))
     # float32 cell probabilities summed over ~40 terms against float64 scipy
     np.testing.assert_allclose(np.asarray(belief_probabilities(final)), expected, atol=BELIEF_ATOL)
-    evidence = episode_log_evidence(params, *episode, config)
-    np.testing.assert_allclose(np.asarray(jax.nn.softmax(evidence)), expected, atol=BELIEF_ATOL)
+    evidence = np.asarray(episode_log_evidence(params, *episode, config))
+    np.testing.assert_allclose(jax.nn.softmax(evidence), expected, atol=BELIEF_ATOL)
+    # The evidence itself, invalid steps (11 of 24 here) adding nothing: float32 sums of log
+    # probabilities against float64 scipy, measured up to 1.1e-5 nats apart
+    np.testing.assert_allclose(evidence, expected_log_evidence, rtol=0, atol=1e-3)
     assert np.all(np.isfinite(np.asarray(beliefs)))
 
 
@@ -391,3 +438,183 @@ def test_grid_point_mass_entry_is_proper(run_filter):
 def test_grid_config_errors(kwargs, field):
     with pytest.raises(ValueError, match=field):
         FilterConfig(**kwargs)
+
+
+@pytest.fixture(scope="module")
+def close_pool_4d():
+    """A 4d pool (one preference row for every activity) of two occupants a fifth of a std
+    apart, so that 24 steps leave the belief far from 0 and 1 and a wrong likelihood shows in
+    it. (A fixture, not a module constant: building JAX arrays at import would start JAX's
+    threads in mutmut's forkserver, and its forked children would deadlock.)"""
+    return validated_preferences([[[24.0, 50.0]], [[24.2, 50.4]]], [[[1.0, 2.0]], [[1.1, 2.2]]])
+
+
+def rows_of(pool, episode):
+    """The episode with each activity replaced by its pool row (0 for a 4d pool): the brute
+    forces index the pool by the activity itself."""
+    activity, *readings = episode
+    rows = activity if pool.mean.shape[1] > 1 else np.zeros_like(activity)
+    return (rows, *readings)
+
+
+@pytest.mark.parametrize("likelihood", ["plugin", "conjugate"])
+@pytest.mark.parametrize("n_activities", [3, 1])
+def test_evidence_equals_brute_force_log_likelihood(pool_12d, likelihood, n_activities):
+    """The evidence itself, not only its softmax (the plug-in's and the conjugate's normalised
+    beliefs on pool_12d agree to BELIEF_ATOL; their evidences differ by more than 0.1 nats); on a
+    4d pool every activity's readings update the one row."""
+    pool = validated_preferences(pool_12d.mean[:, :n_activities], pool_12d.std[:, :n_activities])
+    episode = sample_episode(np.random.default_rng(13), pool, occupant=0, n_steps=N_STEPS)
+    config = FilterConfig(likelihood=likelihood)
+    if likelihood == "plugin":
+        expected = brute_force_plugin_log_evidence(pool, rows_of(pool, episode), config.floor)
+    else:
+        expected = brute_force_conjugate_log_evidence(pool, rows_of(pool, episode), config)
+    evidence = np.asarray(episode_log_evidence(filter_params(pool, config), *episode, config))
+    # float32 sums of ~40 log densities against float64 scipy: measured up to 6e-5 nats apart;
+    # the wrong likelihood or activity rows move an evidence by at least 0.17 nats
+    np.testing.assert_allclose(evidence, expected, rtol=0, atol=1e-3)
+
+
+def test_conjugate_filter_on_a_4d_pool_pools_the_activities(close_pool_4d, run_filter):
+    """With the default start, a 4d pool's episode moments have one row, fed by every activity:
+    the belief is the brute-force posterior of the episode read as one activity."""
+    pool = close_pool_4d
+    episode = sample_episode(np.random.default_rng(17), pool, occupant=1, n_steps=N_STEPS)
+    config = FilterConfig(likelihood="conjugate", pseudo_count=6.0)
+    final, _ = run_filter(filter_params(pool, config), *episode, config)
+    assert final.moments.count.shape == (1,)
+    assert float(final.moments.count[0]) == np.sum(episode[3])  # every valid step counted
+    expected = brute_force_conjugate(pool, rows_of(pool, episode), config)
+    assert 0.05 < expected[0] < 0.95  # the belief is not saturated: a wrong update would show
+    np.testing.assert_allclose(np.asarray(belief_probabilities(final)), expected, atol=BELIEF_ATOL)
+
+
+def test_std_floor_given_is_stored_as_a_tuple_and_applied(pool_12d):
+    """A floor given as a list is kept as a tuple of floats (configs are hashable static jit
+    arguments) and replaces the likelihood's own floor in filter_params."""
+    config = FilterConfig(std_floor=[0.9, 2])
+    assert config.std_floor == (0.9, 2.0)
+    assert isinstance(config.std_floor, tuple)
+    assert config.floor == (0.9, 2.0)
+    assert hash(config) == hash(FilterConfig(std_floor=(0.9, 2.0)))
+    params = filter_params(pool_12d, config)
+    np.testing.assert_allclose(
+        np.asarray(params.preferences.std),
+        np.maximum(np.asarray(pool_12d.std), [0.9, 2.0]),
+        rtol=1e-7,  # float32 copies of the same numbers
+    )
+    assert FilterConfig().floor == STD_FLOOR
+    # on a grid a floor of 0 (no floor) and below 1 are allowed
+    assert FilterConfig(grid=HOME_GRID, std_floor=(0.0, 0.5)).floor == (0.0, 0.5)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        (
+            {"std_floor": (0.0, 1.0)},
+            "std_floor=(0.0, 1.0): expected two finite floats > 0 (continuous readings)",
+        ),
+        (
+            {"std_floor": (np.inf, 1.0)},
+            "std_floor=(inf, 1.0): expected two finite floats > 0 (continuous readings)",
+        ),
+        (
+            {"grid": HOME_GRID, "std_floor": (0.0, -1.0)},
+            "std_floor=(0.0, -1.0): expected two finite floats ≥ 0",
+        ),
+        (
+            {"grid": HOME_GRID, "std_floor": (0.0, 0.0, 0.0)},
+            "std_floor=(0.0, 0.0, 0.0): expected two finite floats ≥ 0",
+        ),
+        ({"pseudo_count": 0.0}, "pseudo_count=0.0: must be a finite float > 0"),
+        ({"pseudo_count": np.inf}, "pseudo_count=inf: must be a finite float > 0"),
+    ],
+)
+def test_filter_config_error_messages(kwargs, message):
+    with pytest.raises(ValueError) as error:
+        FilterConfig(**kwargs)
+    assert str(error.value) == message
+
+
+def cell_log_probability(mean, std, value, low, high, step):
+    """scipy, float64: log cell_probability of Normal(mean, std). Above the mean the cell is
+    taken in the mirror image (-value under Normal(-mean, std)), so that an upper-tail cell is a
+    difference of small CDFs, not of two CDFs near 1 that cancel to 0."""
+    if value <= mean:
+        return np.log(cell_probability(stats.norm(mean, std), value, low, high, step))
+    return np.log(cell_probability(stats.norm(-mean, std), -value, -high, -low, step))
+
+
+def test_plugin_grid_tables_are_the_cell_log_probabilities(pool_12d):
+    """For the plug-in filter on a grid, filter_params tabulates each entry's log probability of
+    every grid point's cell (scipy Normal cells, ends censored); the conjugate filter has none."""
+    config = FilterConfig(grid=HOME_GRID)
+    tables = filter_params(pool_12d, config).point_log_probabilities
+    assert tables is not None
+    mean, std = np.asarray(pool_12d.mean, float), np.asarray(pool_12d.std, float)
+    n_occupants, n_activities, _ = mean.shape
+    for v, table in enumerate(tables):
+        low, high, step = HOME_GRID.low[v], HOME_GRID.high[v], HOME_GRID.step[v]
+        points = np.arange(low, high + step / 2, step)
+        expected = np.empty((n_occupants, n_activities, points.size))
+        for i, k, j in np.ndindex(expected.shape):
+            expected[i, k, j] = cell_log_probability(
+                mean[i, k, v], std[i, k, v], points[j], low, high, step
+            )
+        # float32 log probabilities (down to -180 in the far tails) against float64 scipy:
+        # measured up to 1.7e-7 apart relative, float32 rounding
+        np.testing.assert_allclose(np.asarray(table), expected, rtol=2e-6, atol=0)
+    conjugate = FilterConfig(likelihood="conjugate", grid=HOME_GRID)
+    assert filter_params(pool_12d, conjugate).point_log_probabilities is None
+
+
+def plugin_grid_posterior(pool, episode, grid):
+    """Posterior of z under a uniform prior from scipy Normal cell probabilities, vectorised over
+    the steps (for pool stds > 0 and readings near the pool's means: no tail cancellation)."""
+    activity, temperature, humidity, valid = rows_of(pool, episode)
+    rows = activity[valid]
+    log_joint = np.zeros(pool.mean.shape[0])
+    for v, reading in enumerate((temperature, humidity)):
+        x = np.asarray(reading, float)[valid]
+        low, high, step = grid.low[v], grid.high[v], grid.step[v]
+        lower = np.where(x - step / 2 <= low, -np.inf, x - step / 2)
+        upper = np.where(x + step / 2 >= high, np.inf, x + step / 2)
+        mean = np.asarray(pool.mean, float)[:, rows, v]
+        std = np.asarray(pool.std, float)[:, rows, v]
+        cells = stats.norm.cdf(upper, mean, std) - stats.norm.cdf(lower, mean, std)
+        log_joint += np.log(cells).sum(-1)
+    return np.exp(log_joint - np_logsumexp(log_joint))
+
+
+def test_plugin_grid_filter_without_tables_computes_the_same_cells(close_pool_4d, run_filter):
+    """The tables are a lookup of the cells' probabilities: parameters without them (the cells
+    then computed at each step from config.grid) give the same beliefs on grid readings."""
+    pool = close_pool_4d
+    episode = grid_episode(19, pool, occupant=0)
+    config = FilterConfig(grid=HOME_GRID)
+    params = filter_params(pool, config)
+    expected = plugin_grid_posterior(pool, episode, HOME_GRID)
+    # not saturated: Gaussian densities instead of the cells move the belief by 5e-3 here
+    assert 0.05 < expected[0] < 0.95
+    for tables in (params.point_log_probabilities, None):
+        final, _ = run_filter(params._replace(point_log_probabilities=tables), *episode, config)
+        # float32 cell probabilities summed over ~40 terms against float64 scipy
+        np.testing.assert_allclose(
+            np.asarray(belief_probabilities(final)), expected, atol=BELIEF_ATOL
+        )
+
+
+def test_a_pool_entry_may_be_worth_less_than_one_observation(pool_12d):
+    """pseudo_count only has to be > 0: 0.5 is accepted and adds 0.5 to the prior's kappa and
+    0.25 to its alpha (a NIG updated with n observations: kappa + n, alpha + n / 2)."""
+    config = FilterConfig(likelihood="conjugate", pseudo_count=0.5)
+    nig = filter_params(pool_12d, config).nig
+    prior = config.prior.nig()  # one (2,) NIG per variable, shared by every pool cell
+    shape = pool_12d.mean.shape
+    # float32 sums of numbers of order 1-10
+    kappa = np.broadcast_to(np.asarray(prior.kappa, float) + 0.5, shape)
+    np.testing.assert_allclose(np.asarray(nig.kappa), kappa, rtol=1e-6)
+    alpha = np.broadcast_to(np.asarray(prior.alpha, float) + 0.25, shape)
+    np.testing.assert_allclose(np.asarray(nig.alpha), alpha, rtol=1e-6)
