@@ -525,6 +525,24 @@ def test_the_entry_the_belief_settles_on_decides(expected_gain, params, solo):
     assert (belief < 1.0).any() and (expected == DEC_T).any() and (expected == SHS_NONE).any()
 
 
+def test_the_configured_rule_and_combination_decide(shadow_episode, params, solo):
+    """Occupant c's episode against a pool holding a's entry, under thresholds that make the two
+    rules disagree: the JSD rule in use, with a τ no divergence reaches (√ln 2 · amplification
+    is the largest), keeps the episode known although the Bayes rule, at a threshold of 1e-6,
+    calls it new; the score in use is the JSD rule's. ``combine="max"`` scores the largest
+    per-activity divergence, above the mean of the default run on the same episode (shadow
+    training: the SHS does not move c)."""
+    config = dataclasses.replace(CONFIG, tau=10.0, bayes_threshold=1e-6, combine="max")
+    key, pool = jax.random.key(SEED), solo[0]
+    _, log = shadow_episode_of(config)(key, pool, params, 1, 0.0)
+    _, default = shadow_episode(key, pool, params, 1, 0.0)
+    assert config.rule == "jsd" and not bool(log.declared_new)
+    assert float(log.novelty_score) == float(log.jsd_score) < config.tau
+    assert float(log.bayes_score) > config.bayes_threshold  # the Bayes rule would call c new
+    np.testing.assert_array_equal(log.temperature, default.temperature)  # the same episode
+    assert float(log.jsd_score) > float(default.jsd_score) == float(default.novelty_score)
+
+
 def test_exploration_draws_every_action(shadow_episode, params, solo):
     """With ε = 1 every proposal is a uniform draw over the five SHS actions, incT (index 0) and
     ``none`` included; in shadow training the log holds the proposals, and they do not move the
