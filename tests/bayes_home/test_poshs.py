@@ -29,7 +29,8 @@ from bayes_home.poshs import (
     run_poshs,
 )
 from bayes_home.shs import plan_protocol, run_episode
-from models import STD_FLOOR
+from inference.novelty import bayes_rule
+from models import STD_FLOOR, Preferences
 
 HOME = HomeConfig(max_steps=60)  # short timer: small compiled functions, one activity unobserved
 CONFIG = PoshsConfig(capacity=3)  # 2 occupants + one spare slot
@@ -215,6 +216,12 @@ def test_init_pool_is_empty(representation, n_activities):
     np.testing.assert_array_equal(pool.seen, np.zeros(4, np.int32))
     assert pool.q.shape == pool.visits.shape == (4, N_ACTIVITIES, 15, 9, 5)
     assert not np.asarray(pool.q).any() and not np.asarray(pool.visits).any()  # nothing tried
+    # The dtypes PoolState documents: counts int32, flags bool, values float32.
+    dtypes = {name: str(getattr(pool, name).dtype) for name in pool._fields}
+    assert dtypes == {
+        "mean": "float32", "std": "float32", "active": "bool", "seen": "int32",
+        "q": "float32", "visits": "int32", "presses": "float32",
+    }  # fmt: skip
 
 
 # ----------------------------------------------------------------------------------------------
@@ -525,6 +532,11 @@ def test_the_entry_the_belief_settles_on_decides(expected_gain, params, solo):
     assert (belief < 1.0).any() and (expected == DEC_T).any() and (expected == SHS_NONE).any()
 
 
+RULES_APART = dataclasses.replace(
+    CONFIG, tau=10.0, bayes_threshold=1e-6, combine="max", concentration=3.0
+)
+
+
 def test_the_configured_rule_and_combination_decide(shadow_episode, params, solo):
     """Occupant c's episode against a pool holding a's entry, under thresholds that make the two
     rules disagree: the JSD rule in use, with a τ no divergence reaches (√ln 2 · amplification
@@ -532,15 +544,30 @@ def test_the_configured_rule_and_combination_decide(shadow_episode, params, solo
     calls it new; the score in use is the JSD rule's. ``combine="max"`` scores the largest
     per-activity divergence, above the mean of the default run on the same episode (shadow
     training: the SHS does not move c)."""
-    config = dataclasses.replace(CONFIG, tau=10.0, bayes_threshold=1e-6, combine="max")
     key, pool = jax.random.key(SEED), solo[0]
-    _, log = shadow_episode_of(config)(key, pool, params, 1, 0.0)
+    _, log = shadow_episode_of(RULES_APART)(key, pool, params, 1, 0.0)
     _, default = shadow_episode(key, pool, params, 1, 0.0)
-    assert config.rule == "jsd" and not bool(log.declared_new)
-    assert float(log.novelty_score) == float(log.jsd_score) < config.tau
-    assert float(log.bayes_score) > config.bayes_threshold  # the Bayes rule would call c new
+    assert RULES_APART.rule == "jsd" and not bool(log.declared_new)
+    assert float(log.novelty_score) == float(log.jsd_score) < RULES_APART.tau
+    assert float(log.bayes_score) > RULES_APART.bayes_threshold  # the Bayes rule: c is new
     np.testing.assert_array_equal(log.temperature, default.temperature)  # the same episode
     assert float(log.jsd_score) > float(default.jsd_score) == float(default.novelty_score)
+
+
+def test_the_bayes_rule_gets_the_pools_counts_and_concentration(params, solo):
+    """Occupant a's own episode, its entry seen 4 times: the logged P(new) is ``bayes_rule``'s
+    with the pool's counts and the configured concentration (3, not the default 1): the
+    Chinese-restaurant prior weighs a new occupant 3 against the entry's 4."""
+    pool = solo[0]._replace(seen=solo[0].seen.at[0].set(4))
+    _, log = shadow_episode_of(RULES_APART)(jax.random.key(SEED), pool, params, 0, 0.0)
+    expected = bayes_rule(
+        log.activity, log.temperature, log.humidity, log.valid, Preferences(pool.mean, pool.std),
+        config=RULES_APART.for_home(HOME).filter, concentration=3.0,
+        counts_per_occupant=pool.seen, threshold=RULES_APART.bayes_threshold, active=pool.active,
+    )  # fmt: skip
+    assert 0.0 < float(expected.score) < 1.0  # not saturated: the prior shows in it
+    # the same float32 arithmetic, jitted inside the controller and called here: a few ulps
+    np.testing.assert_allclose(float(log.bayes_score), float(expected.score), rtol=1e-5)
 
 
 def test_exploration_draws_every_action(shadow_episode, params, solo):

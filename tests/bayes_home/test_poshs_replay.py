@@ -17,7 +17,7 @@ from bayes_home.home import SHS_NONE
 from bayes_home.poshs import PoshsConfig, init_pool, make_poshs, run_poshs
 from bayes_home.shs import PlayedEpisode, play_episode
 from experiments.metrics import map_entries_to_occupants
-from inference.filter import filter_episode, filter_params, init_belief
+from inference.filter import FilterConfig, filter_episode, filter_params, init_belief
 from models import Preferences
 from tests.bayes_home import reference_poshs as reference
 
@@ -29,6 +29,11 @@ CONFIGS = {
     "12d_jsd": PoshsConfig(capacity=3, acting="gates"),
     "4d_jsd": PoshsConfig(capacity=3, representation="4d", acting="gates"),
     "12d_bayes": PoshsConfig(capacity=3, rule="bayes", acting="gates"),
+    # The conjugate filter keeps the episode's moments per preference row: its re-filter must
+    # start from a belief with the 4d pool's one row (plug-in beliefs do not read the moments).
+    "4d_conjugate": PoshsConfig(
+        capacity=3, representation="4d", acting="gates", filter=FilterConfig(likelihood="conjugate")
+    ),
 }
 REPLAYED_EPISODES = 8
 SEED = 0
@@ -140,7 +145,7 @@ def _schedule(config):
 
 # The Bayesian rule changes only the decision, which the reference takes from the log: its run
 # is checked end to end below.
-@pytest.fixture(scope="module", params=["12d_jsd", "4d_jsd"])
+@pytest.fixture(scope="module", params=["12d_jsd", "4d_jsd", "4d_conjugate"])
 def replayed(request, params):
     config = CONFIGS[request.param]
     return config, _replay(config, params, init_pool(config, HOME), _schedule(config))
