@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from models import Preferences, validated_preferences
 
@@ -39,3 +40,18 @@ def pool_12d() -> Preferences:
         ]
     )
     return validated_preferences(mean, std)
+
+
+def student_t_predictive_then_update(nig, cell, reading):
+    """scipy's Student-t predictive of the NIG arrays ``nig`` = (loc, kappa, alpha, beta) at index
+    ``cell`` for the next reading; then the arrays updated in place with ``reading`` taken as an
+    exact value (the conjugate filter's update, written out)."""
+    loc, kappa, alpha, beta = nig
+    scale = np.sqrt(beta[cell] * (kappa[cell] + 1) / (alpha[cell] * kappa[cell]))
+    # a copy of loc: a slice ``cell`` is a view, which the update below would move under the law
+    law = stats.t(df=2 * alpha[cell], loc=np.array(loc[cell]), scale=scale)
+    new_kappa = kappa[cell] + 1
+    beta[cell] += kappa[cell] * (reading - loc[cell]) ** 2 / (2 * new_kappa)
+    loc[cell] = (kappa[cell] * loc[cell] + reading) / new_kappa
+    kappa[cell], alpha[cell] = new_kappa, alpha[cell] + 0.5
+    return law

@@ -27,7 +27,7 @@ from models import (
     occupant_model,
     validated_preferences,
 )
-from tests.inference.conftest import sample_episode
+from tests.inference.conftest import sample_episode, student_t_predictive_then_update
 
 N_STEPS = 24  # one fixed episode length so that every jitted function compiles once
 # Beliefs are probabilities from float32 log-likelihood sums of ~50 terms: ~1e-6 absolute error.
@@ -116,15 +116,9 @@ def brute_force_conjugate_log_evidence(pool, episode, config):
         if not ok:
             continue
         for v, x in enumerate((t, h)):
-            cell = (slice(None), k, v)
-            scale = np.sqrt(beta[cell] * (kappa[cell] + 1) / (alpha[cell] * kappa[cell]))
-            log_joint += stats.t.logpdf(x, df=2 * alpha[cell], loc=loc[cell], scale=scale)
-            # one-observation NIG update
-            new_kappa = kappa[cell] + 1
-            beta[cell] = beta[cell] + kappa[cell] * (x - loc[cell]) ** 2 / (2 * new_kappa)
-            loc[cell] = (kappa[cell] * loc[cell] + x) / new_kappa
-            kappa[cell] = new_kappa
-            alpha[cell] = alpha[cell] + 0.5
+            cell = (slice(None), k, v)  # every occupant's NIG at once
+            law = student_t_predictive_then_update((loc, kappa, alpha, beta), cell, x)
+            log_joint += law.logpdf(x)
     return log_joint
 
 
@@ -373,13 +367,7 @@ def brute_force_grid_log_evidence(pool, episode, config):
                 if config.likelihood == "plugin":
                     law = stats.norm(mean[i, k, v], point_mass[i, k, v])
                 else:
-                    c = (i, k, v)
-                    scale = np.sqrt(beta[c] * (kappa[c] + 1) / (alpha[c] * kappa[c]))
-                    law = stats.t(df=2 * alpha[c], loc=loc[c], scale=scale)
-                    new_kappa = kappa[c] + 1
-                    beta[c] += kappa[c] * (x - loc[c]) ** 2 / (2 * new_kappa)
-                    loc[c] = (kappa[c] * loc[c] + x) / new_kappa
-                    kappa[c], alpha[c] = new_kappa, alpha[c] + 0.5
+                    law = student_t_predictive_then_update((loc, kappa, alpha, beta), (i, k, v), x)
                 log_joint[i] += np.log(cell_probability(law, float(x), *limits))
     return log_joint
 

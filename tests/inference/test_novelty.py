@@ -18,7 +18,7 @@ from inference import (
 )
 from inference.divergences import ALGORITHM1_GRID_SIZE, ALGORITHM1_GRID_WIDTH
 from models import Preferences, ReadingGrid
-from tests.inference.conftest import sample_episode
+from tests.inference.conftest import sample_episode, student_t_predictive_then_update
 
 N_STEPS = 120  # about 40 steps per activity, as in the home
 
@@ -280,15 +280,10 @@ def test_bayes_rule_fresh_evidence_on_a_grid_equals_sequential_student_t_cells(p
             low, high, step = HOME_GRID.low[v], HOME_GRID.high[v], HOME_GRID.step[v]
             lower = -np.inf if x - step / 2 <= low else x - step / 2
             upper = np.inf if x + step / 2 >= high else x + step / 2
-            scale = np.sqrt(beta[k, v] * (kappa[k, v] + 1) / (alpha[k, v] * kappa[k, v]))
-            law = stats.t(df=2 * alpha[k, v], loc=loc[k, v], scale=scale)
+            law = student_t_predictive_then_update((loc, kappa, alpha, beta), (k, v), x)
             fresh += np.log(law.cdf(upper) - law.cdf(lower))
             normal = stats.norm(float(one.mean[0, k, v]), float(one.std[0, k, v]))
             known += np.log(normal.cdf(upper) - normal.cdf(lower))
-            new_kappa = kappa[k, v] + 1
-            beta[k, v] += kappa[k, v] * (x - loc[k, v]) ** 2 / (2 * new_kappa)
-            loc[k, v] = (kappa[k, v] * loc[k, v] + x) / new_kappa
-            kappa[k, v], alpha[k, v] = new_kappa, alpha[k, v] + 0.5
     # CRP prior with one episode seen and concentration 1: P(new) = P(known) = 1/2
     expected = 1.0 / (1.0 + np.exp(known - fresh))
     # float32 sums of ~60 log cell probabilities against float64 scipy
@@ -400,13 +395,7 @@ def scipy_log_evidence(episode, laws, grid=None, nig=None):
             if nig is None:
                 law = laws[row][v]
             else:
-                c = (row, v)
-                scale = np.sqrt(beta[c] * (kappa[c] + 1) / (alpha[c] * kappa[c]))
-                law = stats.t(df=2 * alpha[c], loc=loc[c], scale=scale)
-                new_kappa = kappa[c] + 1
-                beta[c] += kappa[c] * (x - loc[c]) ** 2 / (2 * new_kappa)
-                loc[c] = (kappa[c] * loc[c] + x) / new_kappa
-                kappa[c], alpha[c] = new_kappa, alpha[c] + 0.5
+                law = student_t_predictive_then_update((loc, kappa, alpha, beta), (row, v), x)
             if grid is None:
                 total += law.logpdf(x)
             else:
