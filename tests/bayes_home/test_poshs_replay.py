@@ -178,6 +178,34 @@ def test_an_episode_over_learned_tables_bootstraps_and_stops_at_the_end(replayed
     _check_against_reference(config, before, after, log, memory)
 
 
+def _close_pair(pool, shift_c: float):
+    """``pool`` with its entry 0 copied into slot 1, the copy's temperatures ``shift_c`` warmer:
+    two known occupants the readings can barely tell apart."""
+    copy = {name: np.array(value) for name, value in pool._asdict().items()}
+    for name in ("seen", "q", "visits", "presses", "mean", "std"):
+        copy[name][1] = copy[name][0]
+    copy["active"][1] = True
+    copy["mean"][1, :, 0] += shift_c
+    return type(pool)(**{name: jnp.asarray(value) for name, value in copy.items()})
+
+
+def test_a_split_belief_weighs_the_update_by_the_pools_own_rows(params):
+    """Two 4d entries 0.3 °C apart keep the belief split through a whole episode, so the
+    weights of the Q update show how the re-filter reads the episode: the conjugate filter must
+    pool every activity's readings in the 4d row, as the reference does (moments kept per
+    activity give other weights). Beliefs of two far-apart occupants saturate within a few
+    readings and cannot tell the two apart."""
+    config = CONFIGS["4d_conjugate"]
+    [(_, first, _, _)] = _replay(config, params, init_pool(config, HOME), _schedule(config)[:1])
+    pool = _close_pair(first, shift_c=0.3)
+    [(before, after, log, memory)] = _replay(
+        config, params, pool, [(jax.random.key(SEED + 2), 0, 0.5)]
+    )
+    beliefs = _check_against_reference(config, before, after, log, memory)
+    split = ((beliefs[:, :2] > 0.05) & (beliefs[:, :2] < 0.95)).all(-1)[memory.active]
+    assert split.mean() > 0.5
+
+
 # ----------------------------------------------------------------------------------------------
 # The 4d and Bayesian-rule POSHS end to end
 
