@@ -10,6 +10,7 @@ is the same for every key; several tests lean on that and check it first.
 """
 
 import dataclasses
+import inspect
 
 import jax
 import jax.numpy as jnp
@@ -17,7 +18,7 @@ import numpy as np
 import pytest
 
 from bayes_home.config import N_ACTIVITIES, HomeConfig
-from bayes_home.home import OCCUPANT_ACTIONS, SHS_ACTIONS, SHS_NONE
+from bayes_home.home import OCCUPANT_ACTIONS, SHS_ACTIONS, SHS_NONE, Observation
 from bayes_home.occupants import make_rollout
 from bayes_home.poshs import (
     PoolState,
@@ -580,6 +581,49 @@ def test_exploration_draws_every_action(shadow_episode, params, solo):
     counts = np.bincount(actions, minlength=len(SHS_ACTIONS))
     assert actions.size >= 50 and len(counts) == len(SHS_ACTIONS)
     assert np.all(counts > 0) and counts.max() < actions.size / 2
+
+
+@pytest.mark.parametrize("episode", [0, 1, 10, 59, 60, 119])
+def test_exploration_decays_as_documented(episode):
+    """ε_x = max(ε_min, exp(−decay · x / training episodes)) (PoshsConfig.epsilon_decay): from 1
+    at the first episode down to the floor, which it reaches at x = N · ln(1/ε_min) / decay."""
+    n = 120
+    expected = max(CONFIG.epsilon_min, np.exp(-CONFIG.epsilon_decay * episode / n))
+    # float32 exp against float64: a few ulps of a number ≤ 1
+    assert float(make_poshs(CONFIG, HOME).exploration(episode, n)) == pytest.approx(expected)
+
+
+@pytest.mark.parametrize(
+    ("tried", "q_values", "expected"),
+    [
+        # incT and none tried: incT's better value wins, never an untried action
+        ((INC_T, SHS_NONE), (-0.5, -3.0, -3.0, -3.0, -1.0), INC_T),
+        # every tried action worse than none: none, not an untried one at the paper's zero
+        ((DEC_T, SHS_NONE), (0.0, -2.0, 0.0, 0.0, -1.0), SHS_NONE),
+    ],
+)
+def test_the_greedy_proposal_is_the_best_tried_action(tried, q_values, expected):
+    """The gated rule proposes, at ε = 0, the best of the actions the trusted entry has tried
+    in this state (``none`` always counts as tried)."""
+    config = PoshsConfig(capacity=3, acting="gates")
+    shs = make_poshs(config, HOME)
+    pool = init_pool(config, HOME)
+    here = (0, 1, 4, 2)  # entry 0, activity 1, T index 4, H index 2
+    pool = pool._replace(
+        active=pool.active.at[0].set(True),
+        q=pool.q.at[here].set(jnp.asarray(q_values)),
+        visits=pool.visits.at[(*here, jnp.asarray(tried))].set(1),
+    )
+    obs = Observation(jnp.int32(1), jnp.int32(4), jnp.int32(2))
+    _, proposal = shs.act(jax.random.key(SEED), pool, shs.begin(pool), obs, 0.0)
+    assert int(proposal.action) == expected
+
+
+def test_run_poshs_defaults_are_the_papers_protocol():
+    """SPEC §8 A: 150 training episodes, then 50 test episodes per occupant."""
+    defaults = inspect.signature(run_poshs).parameters
+    assert defaults["train_episodes"].default == 150
+    assert defaults["test_episodes"].default == 50
 
 
 # ----------------------------------------------------------------------------------------------
