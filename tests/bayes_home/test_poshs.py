@@ -619,6 +619,25 @@ def test_the_greedy_proposal_is_the_best_tried_action(tried, q_values, expected)
     assert int(proposal.action) == expected
 
 
+@pytest.mark.parametrize(("presses", "expected"), [(3, SHS_NONE), (4, INC_T)])
+def test_a_press_pays_only_above_the_threshold(presses, expected):
+    """Expected gain (the default rule): with the prior of 5 pseudo-presses, 3 presses of incT
+    seen at a state give p(incT) = (3 + 1) / (3 + 5) = 1/2, exactly the threshold of equal
+    saving and cost, which does not pay; 4 give 5/9, which does, and the move is sure."""
+    config = PoshsConfig(capacity=3)
+    assert config.press_prior == 5.0 and config.press_threshold == 0.5
+    shs = make_poshs(config, HOME)
+    pool = init_pool(config, HOME)
+    pool = pool._replace(
+        active=pool.active.at[0].set(True),
+        presses=pool.presses.at[0, 1, 4, 2, INC_T].set(presses),
+    )
+    obs = Observation(jnp.int32(1), jnp.int32(4), jnp.int32(2))
+    _, proposal = shs.act(jax.random.key(SEED), pool, shs.begin(pool), obs, 0.0)
+    assert int(proposal.action) == expected
+    assert bool(proposal.sure)
+
+
 def test_run_poshs_defaults_are_the_papers_protocol():
     """SPEC §8 A: 150 training episodes, then 50 test episodes per occupant."""
     defaults = inspect.signature(run_poshs).parameters

@@ -49,11 +49,11 @@ def params(paper_model_trained):
     return paper_model_trained.params()
 
 
-def _episode_functions(config: PoshsConfig):
+def _episode_functions(config: PoshsConfig, home: HomeConfig):
     """Compiled ``play(key, pool, params, occupant, epsilon) -> (episode, steps, traces)`` in
     shadow mode and ``end(pool, episode, steps, traces, occupant) -> (pool, log)``, learning."""
-    shs = make_poshs(config, HOME)
-    play = jax.jit(play_episode(shs, HOME, applied=False))
+    shs = make_poshs(config, home)
+    play = jax.jit(play_episode(shs, home, applied=False))
 
     def end(pool, episode, steps, traces, occupant):
         played = PlayedEpisode(jnp.int32(0), occupant, steps, traces)
@@ -122,9 +122,9 @@ def _check_against_reference(config, before, after, log, memory):
     return beliefs
 
 
-def _replay(config, params, pool, episodes):
+def _replay(config, params, pool, episodes, home=HOME):
     """Play and end each (key, occupant, ε); return [(pool before, pool after, log, memory)]."""
-    play, end = _episode_functions(config)
+    play, end = _episode_functions(config, home)
     played = []
     for key, occupant, epsilon in episodes:
         episode, steps, traces = play(key, pool, params, occupant, epsilon)
@@ -176,6 +176,18 @@ def test_an_episode_over_learned_tables_bootstraps_and_stops_at_the_end(replayed
     )
     assert (memory.done & memory.active).any()  # the episode's last real step is in the memory
     _check_against_reference(config, before, after, log, memory)
+
+
+def test_the_steps_after_the_episode_ends_change_nothing(params):
+    """With the home's own 140-step timer the occupant finishes its day first: the memory's
+    steps after the end (padding) must leave the Q-tables and visit counts alone."""
+    config, home = CONFIGS["12d_jsd"], HomeConfig()
+    first, second = _replay(
+        config, params, init_pool(config, home), _schedule(config)[:2], home=home
+    )
+    for before, after, log, memory in (first, second):
+        assert not memory.active.all()  # the episode ended before the timer
+        _check_against_reference(config, before, after, log, memory)
 
 
 def _close_pair(pool, shift_c: float):
