@@ -34,7 +34,7 @@ from experiments.poshs_cell import poshs_unit
 from experiments.runner import Experiment, run_experiment
 from experiments.scores import at_test, mean_at_test
 
-__all__ = ["FOLDER", "RULES", "acting_rules_experiment", "main"]
+__all__ = ["FOLDER", "RULES", "acting_rules_experiment", "main", "selected_rules"]
 
 FOLDER = "acting_rules"
 # Each rule's settings over Table 2's POSHS (``experiments.settings.experiment_poshs_config``).
@@ -55,9 +55,30 @@ def _rule_config(config: NeuralExperimentConfig, rule: str) -> PoshsConfig:
     return dataclasses.replace(config.poshs, tau=config.tau, **RULES[rule])
 
 
-def acting_rules_experiment(config: NeuralExperimentConfig) -> Experiment:
+def selected_rules(numbers: Sequence[int] | None) -> tuple[str, ...]:
+    """The rules of ``RULES`` at positions ``numbers`` (all of them for None), in ``RULES``'
+    order; a number out of range or repeated is refused, naming what is allowed."""
+    if numbers is None:
+        return tuple(RULES)
+    allowed = ", ".join(f"{i} = {rule!r}" for i, rule in enumerate(RULES))
+    if (
+        not numbers
+        or len(set(numbers)) != len(numbers)
+        or not set(numbers) <= set(range(len(RULES)))
+    ):
+        raise ValueError(f"acting rules {list(numbers)}: distinct numbers among {allowed}")
+    return tuple(rule for i, rule in enumerate(RULES) if i in numbers)
+
+
+def acting_rules_experiment(
+    config: NeuralExperimentConfig, rules: Sequence[str] = tuple(RULES)
+) -> Experiment:
     """The runner's declaration: without SHS and oracle units (Experiment B's), a POSHS unit per
-    rule and N, and the summary."""
+    rule of ``rules`` (names of ``RULES``; a unit keeps its rule's number, so a run of some
+    rules resumes into a run of all) and N, and the summary."""
+    unknown = [rule for rule in rules if rule not in RULES]
+    if unknown or not rules:
+        raise ValueError(f"acting rules {list(rules)}: some of {list(RULES)}")
     reference = {unit.name: unit for unit in exp_bc.units(config)}
     units = []
     for n in config.occupant_counts:
@@ -67,12 +88,12 @@ def acting_rules_experiment(config: NeuralExperimentConfig) -> Experiment:
             poshs_unit(
                 _unit_name(rule, n), config, config.band, n, _rule_config(config, rule), *episodes
             )  # fmt: skip
-            for rule in RULES
+            for rule in rules
         ]
     return Experiment(
         folder=FOLDER,
         units=units,
-        summary=lambda results: _summary(config, results),
+        summary=lambda results: _summary(config, rules, results),
         tables=lambda summary: {"acting_rules.csv": _rows(config, summary)},
         figures=lambda summary, results, folder: [],
         text=lambda summary: _text(config, summary),
@@ -83,7 +104,9 @@ def _accuracy(predicted, occupant) -> np.ndarray:
     return (predicted == occupant).mean(1)
 
 
-def _summary(config: NeuralExperimentConfig, results: Mapping[str, Any]) -> dict[str, Any]:
+def _summary(
+    config: NeuralExperimentConfig, rules: Sequence[str], results: Mapping[str, Any]
+) -> dict[str, Any]:
     """Per N and rule: reward, TH steps, gain share, worst cell, accuracy and oracle accuracy."""
     summary: dict[str, Any] = {"interval": INTERVAL_TEXT, "seeds": config.seed_list, "rules": {}}
     for n in config.occupant_counts:
@@ -93,11 +116,11 @@ def _summary(config: NeuralExperimentConfig, results: Mapping[str, Any]) -> dict
             WITHOUT_SHS: alone.occupant_reward.reshape(config.seeds, -1).astype(np.float64).mean(1),
             ORACLE: mean_at_test(oracle.occupant_reward, oracle.phase),
         }
-        for rule in RULES:
+        for rule in rules:
             poshs = results[_unit_name(rule, n)]
             rewards[rule] = mean_at_test(poshs.occupant_reward, poshs.phase)
         shares = gain_shares(reward_gains(rewards))
-        for rule in RULES:
+        for rule in rules:
             poshs = results[_unit_name(rule, n)]
             occupant = at_test(poshs.occupant, poshs.phase)
             summary["rules"].setdefault(rule, {})[str(n)] = {
@@ -172,13 +195,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--occupant-counts", type=int, nargs="+", metavar="N", default=None,
         help="numbers of occupants N (default: 2 3 4 5)",
     )  # fmt: skip
+    parser.add_argument(
+        "--rules", type=int, nargs="+", metavar="I", default=None,
+        help="run only these rules, by number: "
+        + "; ".join(f"{i} = {rule}" for i, rule in enumerate(RULES)) + " (default: all)",
+    )  # fmt: skip
     parser.add_argument("--out", default="runs", help="output folder (default: runs)")
     parser.add_argument("--resume", action="store_true", help="reuse finished units")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    try:
+        rules = selected_rules(args.rules)
+    except ValueError as error:
+        parser.error(str(error))
     config = default_config("lstm").restrict(args.occupant_counts, seeds=args.seeds)
     run_experiment(
-        acting_rules_experiment(config),
+        acting_rules_experiment(config, rules),
         config,
         Path(args.out),
         resume=args.resume,

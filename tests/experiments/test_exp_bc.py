@@ -11,7 +11,7 @@ import pytest
 
 from bayes_home.baselines.controller import NeuralShsConfig
 from bayes_home.cli import main
-from experiments.acting_rules import FOLDER, RULES, acting_rules_experiment
+from experiments.acting_rules import FOLDER, RULES, acting_rules_experiment, selected_rules
 from experiments.exp_bc import (
     DEFAULT_CONFIGS,
     NeuralExperimentConfig,
@@ -391,14 +391,29 @@ def test_no_share_without_the_oracle_or_where_it_gains_nothing():
 # The acting-rules comparison (experiments.acting_rules) on the tiny Experiment B
 
 
+# Two of the rules (each rule is a POSHS compiled apart): the earlier gates and the default.
+SOME_RULES = selected_rules([0, 4])
+
+
 @pytest.fixture(scope="module")
 def acting_rules_run(tiny_bc_config, tiny_bc_run):
     """(its folder, summary) of the acting-rules experiment beside the tiny Experiment B."""
     out, _, _ = tiny_bc_run
     config = dataclasses.replace(tiny_bc_config, workers=1)
-    summary = run_experiment(acting_rules_experiment(config), config, out, progress=False,
-                             echo=lambda line: None)  # fmt: skip
+    experiment = acting_rules_experiment(config, SOME_RULES)
+    summary = run_experiment(experiment, config, out, progress=False, echo=lambda line: None)
     return out / FOLDER, summary
+
+
+def test_rules_are_chosen_by_number_in_the_tables_order():
+    assert SOME_RULES == ("gates, shadow training (before)", "expected gain (default)")
+    assert selected_rules([4, 0]) == SOME_RULES
+    assert selected_rules(None) == tuple(RULES)
+    for numbers in ([], [5], [1, 1], [-1]):
+        with pytest.raises(ValueError, match=r"acting rules .*: distinct numbers among 0 = "):
+            selected_rules(numbers)
+    with pytest.raises(ValueError, match=r"acting rules \['no such rule'\]: some of"):
+        acting_rules_experiment(NeuralExperimentConfig(), ["no such rule"])
 
 
 def test_the_default_rule_is_table_2s_poshs_and_shares_are_recomputed(
@@ -408,7 +423,7 @@ def test_the_default_rule_is_table_2s_poshs_and_shares_are_recomputed(
     is recomputed by hand from the unit arrays (one seed: no interval, the share itself)."""
     out, _, _ = tiny_bc_run
     folder, summary = acting_rules_run
-    assert list(summary["rules"]) == list(RULES)
+    assert list(summary["rules"]) == list(SOME_RULES)
     table2 = unit_arrays(out / "exp_b", "poshs_n2")
     default = unit_arrays(folder, f"poshs_rule{list(RULES).index('expected gain (default)')}_n2")
     for name in ("occupant", "phase", "occupant_reward", "th_steps", "predicted"):
@@ -417,8 +432,8 @@ def test_the_default_rule_is_table_2s_poshs_and_shares_are_recomputed(
     alone = hand_mean(unit_arrays(folder, "without_shs_n2")["occupant_reward"][0].ravel())
     oracle_unit = unit_arrays(folder, "oracle_shs_n2")
     oracle = hand_mean(oracle_unit["occupant_reward"][0, oracle_unit["phase"][0] == 1])
-    for index, rule in enumerate(RULES):
-        unit = unit_arrays(folder, f"poshs_rule{index}_n2")
+    for rule in SOME_RULES:  # a unit is named by its rule's number in RULES
+        unit = unit_arrays(folder, f"poshs_rule{list(RULES).index(rule)}_n2")
         reward = hand_mean(unit["occupant_reward"][0, test])
         cell = summary["rules"][rule]["2"]
         assert cell["reward"]["mean"] == pytest.approx(reward, abs=1e-9)
@@ -426,4 +441,4 @@ def test_the_default_rule_is_table_2s_poshs_and_shares_are_recomputed(
     gated = unit_arrays(folder, "poshs_rule0_n2")
     assert (gated["occupant_reward"] != default["occupant_reward"]).any()  # the rules differ
     rows = list(csv.DictReader((folder / "acting_rules.csv").open()))
-    assert [row["rule"] for row in rows] == list(RULES)
+    assert [row["rule"] for row in rows] == list(SOME_RULES)
