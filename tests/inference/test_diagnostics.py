@@ -1,4 +1,8 @@
-"""NUTS diagnostics: recovery of known preferences, identity posterior, LOO of 12d against 4d."""
+"""NUTS diagnostics: recovery of known preferences, identity posterior, LOO of 12d against 4d.
+
+``make test`` fits the 12d model once with a small chain (the summary's layout, the identity
+posterior, the log-likelihood group against numpyro's); recovery, convergence and the LOO
+comparisons need the diagnose defaults (2 chains x 500 draws, four fits): marked ``slow``."""
 
 import functools
 
@@ -38,6 +42,7 @@ TRUE_STD = np.broadcast_to(np.array([0.7, 1.2]), ACTIVITY_MEAN.shape)
 # Leaving out a whole episode moves the posterior a lot: PSIS warns (k > 0.7) for the 12d model.
 pytestmark = pytest.mark.filterwarnings("ignore:Estimated shape parameter of Pareto")
 FIT = NutsConfig()  # the defaults of `bayes-home diagnose`: 2 chains x 500 draws, 500 warm-up
+SMALL_FIT = NutsConfig(num_chains=1, num_draws=100, num_warmup=100)
 
 
 def _template(n_episodes: int = N_EPISODES) -> object:
@@ -50,8 +55,8 @@ def _simulate(seed: int, mean: np.ndarray, labels=LABELS):
     return replicate_observations(jax.random.key(seed), preferences, labels, _template(len(labels)))
 
 
-def _fit(seed: int, episodes, n_activities: int):
-    mcmc = fit_nuts(jax.random.key(seed), episodes, 2, n_activities, FIT)
+def _fit(seed: int, episodes, n_activities: int, config: NutsConfig = FIT):
+    mcmc = fit_nuts(jax.random.key(seed), episodes, 2, n_activities, config)
     return mcmc, to_datatree(mcmc, episodes, range(N_EPISODES), n_activities)
 
 
@@ -64,6 +69,12 @@ def activity_data():
 def activity_fits(activity_data):
     """(mcmc, tree) of the 12d and of the 4d model on activity-specific data."""
     return {"12d": _fit(1, activity_data, 3), "4d": _fit(2, activity_data, 1)}
+
+
+@pytest.fixture(scope="session")
+def small_fit(activity_data):
+    """(mcmc, tree) of the 12d model on activity-specific data, one chain of 100 draws."""
+    return _fit(1, activity_data, 3, SMALL_FIT)
 
 
 @pytest.fixture(scope="session")
@@ -136,6 +147,16 @@ def test_identity_posterior_matches_brute_force(activity_data):
         np.testing.assert_allclose(got[e], softmax(log_density.sum((1, 2))), atol=1e-4)
 
 
+def test_summary_lists_every_preference_in_order(small_fit):
+    summary = preference_summary(small_fit[1])
+    assert list(summary.index[:6]) == [
+        f"temperature_mean[{i}, {k}]" for i in (0, 1) for k in range(3)
+    ]
+    assert [name.split("[")[0] for name in summary.index[::6]] == list(PREFERENCE_VARIABLES)
+    assert len(summary) == 4 * 6  # four variables x 2 occupants x 3 activities
+
+
+@pytest.mark.slow
 def test_parameters_are_recovered_and_chains_converge(activity_fits):
     _, tree = activity_fits["12d"]
     summary = preference_summary(tree)
@@ -148,26 +169,22 @@ def test_parameters_are_recovered_and_chains_converge(activity_fits):
             TRUE_STD[..., 1].ravel(),
         ]
     )
-    assert list(summary.index[:6]) == [
-        f"temperature_mean[{i}, {k}]" for i in (0, 1) for k in range(3)
-    ]
-    assert [name.split("[")[0] for name in summary.index[::6]] == list(PREFERENCE_VARIABLES)
     covered = (summary["hdi94_lb"] <= truth) & (truth <= summary["hdi94_ub"])
     # 24 intervals of 94%: P(5 or more misses) ~ 1.5%; 4 posterior sds would be a gross miss.
     assert covered.sum() >= 20
     assert np.all(np.abs(summary["mean"] - truth) <= 4 * summary["sd"])
 
 
-def test_identity_posterior_identifies_the_episodes(activity_fits):
-    _, tree = activity_fits["12d"]
+def test_identity_posterior_identifies_the_episodes(small_fit):
+    _, tree = small_fit
     identity = tree["posterior"][IDENTITY_VARIABLE].mean(("chain", "draw")).values
     assert identity.shape == (N_EPISODES, 2)
     np.testing.assert_array_equal(identity.argmax(1), LABELS)
     assert identity.max(1).min() > 0.99  # 240 readings ~2 sd apart leave no doubt
 
 
-def test_log_likelihood_group_is_the_models_factor(activity_fits, activity_data):
-    mcmc, tree = activity_fits["12d"]
+def test_log_likelihood_group_is_the_models_factor(small_fit, activity_data):
+    mcmc, tree = small_fit
     model = functools.partial(
         occupant_model,
         n_occupants=2,
@@ -181,12 +198,14 @@ def test_log_likelihood_group_is_the_models_factor(activity_fits, activity_data)
     np.testing.assert_allclose(ours, np.asarray(reference), rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_loo_prefers_12d_on_activity_specific_data(activity_fits):
     table = compare_representations({name: fit[1] for name, fit in activity_fits.items()})
     assert table.index[0] == "12d"
     assert table.loc["4d", "elpd_diff"] < -4 * table.loc["4d", "dse"]
 
 
+@pytest.mark.slow
 def test_loo_does_not_prefer_12d_on_activity_free_data(flat_fits):
     table = compare_representations(flat_fits)
     # The 12d model only adds parameters: it must not come out ahead beyond its noise.
