@@ -638,6 +638,20 @@ def test_a_press_pays_only_above_the_threshold(presses, expected):
     assert bool(proposal.sure)
 
 
+def test_the_protocol_settings_reach_the_shs():
+    """What the shared protocol reads from the SHS is the config's, not the interface's
+    defaults: each setting here differs from its default."""
+    config = PoshsConfig(
+        capacity=3, test_epsilon=0.3, shadow_training=False, learn_at_test=True,
+        yield_on_override=False,
+    )  # fmt: skip
+    shs = make_poshs(config, HOME)
+    assert shs.test_epsilon == 0.3
+    assert shs.shadow_training is False
+    assert shs.learns_at_test is True
+    assert shs.yield_on_override is False
+
+
 def test_run_poshs_defaults_are_the_papers_protocol():
     """SPEC §8 A: 150 training episodes, then 50 test episodes per occupant."""
     defaults = inspect.signature(run_poshs).parameters
