@@ -619,6 +619,24 @@ def test_the_greedy_proposal_is_the_best_tried_action(tried, q_values, expected)
     assert int(proposal.action) == expected
 
 
+def test_an_action_tried_by_half_the_belief_is_not_known():
+    """Two entries, the belief split evenly between them: incT tried by one only is not known
+    (known needs more than half the belief), so the greedy proposal is ``none`` although incT's
+    belief-weighted value is the higher."""
+    config = PoshsConfig(capacity=3, acting="gates")
+    shs = make_poshs(config, HOME)
+    pool = init_pool(config, HOME)
+    here = (1, 4, 2)  # activity 1, T index 4, H index 2
+    q = pool.q.at[(0, *here)].set(jnp.array([-0.2, -3.0, -3.0, -3.0, -1.0]))
+    q = q.at[(1, *here, SHS_NONE)].set(-1.0)
+    visits = pool.visits.at[(0, *here, INC_T)].set(1).at[(slice(0, 2), *here, SHS_NONE)].set(1)
+    pool = pool._replace(active=pool.active.at[:2].set(True), q=q, visits=visits)
+    obs = Observation(jnp.int32(1), jnp.int32(4), jnp.int32(2))
+    episode = shs.begin(pool)  # uniform over the two known entries
+    _, proposal = shs.act(jax.random.key(SEED), pool, episode, obs, 0.0)
+    assert int(proposal.action) == SHS_NONE
+
+
 @pytest.mark.parametrize(("presses", "expected"), [(3, SHS_NONE), (4, INC_T)])
 def test_a_press_pays_only_above_the_threshold(presses, expected):
     """Expected gain (the default rule): with the prior of 5 pseudo-presses, 3 presses of incT

@@ -164,6 +164,32 @@ def test_every_replayed_episode_matches_the_reference(replayed):
     assert split_steps > 0
 
 
+def test_the_logged_belief_is_the_public_filters_under_the_pool(replayed):
+    """During an episode the POSHS's belief is the public filter's, with the pool it started
+    the episode with and the filter it reads (its home's grid; the 4d case's conjugate one)."""
+    config, played = replayed
+    for before, _, log, memory in played[1:]:  # the first episode starts from an empty pool
+        expected = _beliefs_before(before, memory, config)[1:]
+        # the same float32 filter compiled in two programs: a few ulps of each probability
+        np.testing.assert_allclose(np.asarray(log.belief)[:-1], expected, atol=1e-5)
+
+
+def test_an_inactive_slot_is_no_one_to_match(params):
+    """The new-occupant rule compares the episode with the known entries only: a free slot that
+    holds the present occupant's preferences (as a stale copy would) does not make it known."""
+    config = CONFIGS["12d_jsd"]
+    [(_, of_a, _, _)] = _replay(config, params, init_pool(config, HOME), _schedule(config)[:1])
+    [(_, of_c, _, _)] = _replay(
+        config, params, init_pool(config, HOME), [(jax.random.key(SEED + 3), 1, 0.0)]
+    )
+    stale = {name: np.array(value) for name, value in of_a._asdict().items()}
+    stale["mean"][1], stale["std"][1] = np.asarray(of_c.mean)[0], np.asarray(of_c.std)[0]
+    pool = type(of_a)(**{name: jnp.asarray(value) for name, value in stale.items()})
+    assert np.asarray(pool.active).tolist() == [True, False, False]
+    [(_, after, log, _)] = _replay(config, params, pool, [(jax.random.key(SEED + 4), 1, 0.0)])
+    assert log.declared_new and int(log.updated_entry) == 1  # c is new: added in the free slot
+
+
 def test_an_episode_over_learned_tables_bootstraps_and_stops_at_the_end(replayed, params, rng):
     """Random, fully visited Q-tables: max Q(o_{t+1}) is never 0 here, so the terminal step's
     bootstrap (none after the end) and the α of a revisited entry both show."""
