@@ -555,6 +555,18 @@ def test_the_configured_rule_and_combination_decide(shadow_episode, params, solo
     assert float(log.jsd_score) > float(default.jsd_score) == float(default.novelty_score)
 
 
+def test_the_configured_amplification_scales_the_jsd_score(shadow_episode, params, solo):
+    """Algorithm 1's score is ``amplification · sqrt(JS)``: occupant c's episode against a's
+    entry scores twice the default with amplification 2 (the mean over activities of scaled
+    divergences; float32: a few ulps)."""
+    key, pool = jax.random.key(SEED), solo[0]
+    amplified = dataclasses.replace(CONFIG, amplification=2.0)
+    _, log = shadow_episode_of(amplified)(key, pool, params, 1, 0.0)
+    _, default = shadow_episode(key, pool, params, 1, 0.0)
+    assert float(default.jsd_score) > 0.0
+    assert float(log.jsd_score) == pytest.approx(2.0 * float(default.jsd_score), rel=1e-5)
+
+
 def test_the_bayes_rule_gets_the_pools_counts_and_concentration(params, solo):
     """Occupant a's own episode, its entry seen 4 times: the logged P(new) is ``bayes_rule``'s
     with the pool's counts and the configured concentration (3, not the default 1): the
