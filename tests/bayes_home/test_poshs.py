@@ -583,6 +583,18 @@ def test_the_bayes_rule_gets_the_pools_counts_and_concentration(params, solo):
     np.testing.assert_allclose(float(log.bayes_score), float(expected.score), rtol=1e-5)
 
 
+def test_the_bayes_rule_decides_at_its_configured_threshold(params, solo):
+    """``rule = "bayes"`` with a threshold of 1e-35: occupant a's own episode (its entry seen 4
+    times) has a tiny but positive P(new) (5e-32 measured), above that threshold and below the
+    default, so it is declared new, which the JSD rule (τ = 10) would not do."""
+    pool = solo[0]._replace(seen=solo[0].seen.at[0].set(4))
+    bayes = dataclasses.replace(RULES_APART, rule="bayes", bayes_threshold=1e-35)
+    _, log = shadow_episode_of(bayes)(jax.random.key(SEED), pool, params, 0, 0.0)
+    assert bayes.bayes_threshold < float(log.bayes_score) < PoshsConfig().bayes_threshold
+    assert float(log.jsd_score) < bayes.tau  # the JSD rule: known
+    assert bool(log.declared_new) and float(log.novelty_score) == float(log.bayes_score)
+
+
 def test_exploration_draws_every_action(shadow_episode, params, solo):
     """With ε = 1 every proposal is a uniform draw over the five SHS actions, incT (index 0) and
     ``none`` included; in shadow training the log holds the proposals, and they do not move the

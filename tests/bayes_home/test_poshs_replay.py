@@ -174,16 +174,19 @@ def test_the_logged_belief_is_the_public_filters_under_the_pool(replayed):
         np.testing.assert_allclose(np.asarray(log.belief)[:-1], expected, atol=1e-5)
 
 
-def test_an_inactive_slot_is_no_one_to_match(params):
-    """The new-occupant rule compares the episode with the known entries only: a free slot that
-    holds the present occupant's preferences (as a stale copy would) does not make it known."""
-    config = CONFIGS["12d_jsd"]
+@pytest.mark.parametrize("case", ["12d_jsd", "12d_bayes"])
+def test_an_inactive_slot_is_no_one_to_match(params, case):
+    """Each new-occupant rule compares the episode with the known entries only: a free slot that
+    holds the present occupant's preferences and a count (as a stale copy would) does not make
+    it known."""
+    config = CONFIGS[case]
     [(_, of_a, _, _)] = _replay(config, params, init_pool(config, HOME), _schedule(config)[:1])
     [(_, of_c, _, _)] = _replay(
         config, params, init_pool(config, HOME), [(jax.random.key(SEED + 3), 1, 0.0)]
     )
     stale = {name: np.array(value) for name, value in of_a._asdict().items()}
     stale["mean"][1], stale["std"][1] = np.asarray(of_c.mean)[0], np.asarray(of_c.std)[0]
+    stale["seen"][1] = 1  # the Bayes rule's prior weighs a slot by its count
     pool = type(of_a)(**{name: jnp.asarray(value) for name, value in stale.items()})
     assert np.asarray(pool.active).tolist() == [True, False, False]
     [(_, after, log, _)] = _replay(config, params, pool, [(jax.random.key(SEED + 4), 1, 0.0)])
