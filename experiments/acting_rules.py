@@ -55,18 +55,24 @@ def _rule_config(config: NeuralExperimentConfig, rule: str) -> PoshsConfig:
     return dataclasses.replace(config.poshs, tau=config.tau, **RULES[rule])
 
 
+def _numbered_rules() -> str:
+    """``0 = 'gates, shadow training (before)'; 1 = …``: how ``--rules`` numbers them."""
+    return "; ".join(f"{i} = {rule!r}" for i, rule in enumerate(RULES))
+
+
 def selected_rules(numbers: Sequence[int] | None) -> tuple[str, ...]:
     """The rules of ``RULES`` at positions ``numbers`` (all of them for None), in ``RULES``'
     order; a number out of range or repeated is refused, naming what is allowed."""
     if numbers is None:
         return tuple(RULES)
-    allowed = ", ".join(f"{i} = {rule!r}" for i, rule in enumerate(RULES))
     if (
         not numbers
         or len(set(numbers)) != len(numbers)
         or not set(numbers) <= set(range(len(RULES)))
     ):
-        raise ValueError(f"acting rules {list(numbers)}: distinct numbers among {allowed}")
+        raise ValueError(
+            f"acting rules {list(numbers)}: distinct numbers among {_numbered_rules()}"
+        )
     return tuple(rule for i, rule in enumerate(RULES) if i in numbers)
 
 
@@ -197,8 +203,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )  # fmt: skip
     parser.add_argument(
         "--rules", type=int, nargs="+", metavar="I", default=None,
-        help="run only these rules, by number: "
-        + "; ".join(f"{i} = {rule}" for i, rule in enumerate(RULES)) + " (default: all)",
+        help=f"run only these rules, by number: {_numbered_rules()} (default: all)",
     )  # fmt: skip
     parser.add_argument("--out", default="runs", help="output folder (default: runs)")
     parser.add_argument("--resume", action="store_true", help="reuse finished units")

@@ -22,13 +22,15 @@ import numpy as np
 MIN_PROPOSALS = 0.05  # bins with fewer (decayed) proposals are left out of the listing
 
 
-def calibration_rows(calibration: np.ndarray, bin_width: float) -> list[tuple[float, ...]]:
+def calibration_rows(
+    calibration: np.ndarray, probability: np.ndarray, bin_starts: np.ndarray
+) -> list[tuple[float, ...]]:
     """(margin from, matched, proposed, calibrated probability) of each bin of ``calibration``
-    (bins, 2: matched, proposed) that holds proposals; the first bin starts at a margin of −1."""
+    (bins, 2: matched, proposed) that holds proposals; ``probability`` and ``bin_starts``
+    (bins,) are the controller's for each bin."""
     matched, proposed = calibration[:, 0], calibration[:, 1]
-    probability = (matched + 0.5) / (proposed + 1.0)  # controller.calibrated_press_probability
     return [
-        (-1.0 + i * bin_width, float(matched[i]), float(proposed[i]), float(probability[i]))
+        (float(bin_starts[i]), float(matched[i]), float(proposed[i]), float(probability[i]))
         for i in range(len(calibration))
         if proposed[i] > MIN_PROPOSALS
     ]
@@ -63,11 +65,21 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     import jax
 
-    from bayes_home.baselines.controller import MARGIN_BIN, run_neural_shs
+    from bayes_home.baselines.controller import (
+        MARGIN_BIN,
+        MARGIN_BINS,
+        calibrated_press_probability,
+        margin_bin,
+        run_neural_shs,
+    )
     from experiments.exp_bc import default_config
     from experiments.runner import first_occupants, run_shs_on_seeds, trained_occupants
 
     letters = len(default_config(args.network).letters)
+    # each bin's start, and a margin inside it at which the acting rule reads its probability
+    middles = (np.arange(MARGIN_BINS) + 0.5) * MARGIN_BIN - 1.0
+    assert np.array_equal(np.asarray(margin_bin(middles)), np.arange(MARGIN_BINS))
+    bin_starts = middles - MARGIN_BIN / 2
     for n in args.occupant_counts:
         config = default_config(args.network).restrict([n], seeds=args.seeds)
         trained = (
@@ -83,7 +95,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         calibration = np.asarray(result.state.calibration)
         print(f"{args.network}, N = {n}")
         for index, seed in enumerate(config.seed_list):
-            rows = calibration_rows(calibration[index], MARGIN_BIN)
+            probability = np.asarray(calibrated_press_probability(calibration[index], middles))
+            rows = calibration_rows(calibration[index], probability, bin_starts)
             for line in seed_lines(seed, log.shs_moves[index], log.phase[index], rows):
                 print(line)
     return 0

@@ -617,6 +617,18 @@ def test_exploration_decays_as_documented(episode):
     assert float(make_poshs(CONFIG, HOME).exploration(episode, n)) == pytest.approx(expected)
 
 
+# A state of the hand-set pools below: activity 1, T index 4, H index 2.
+STATE = (1, 4, 2)
+
+
+def _greedy_proposal(config: PoshsConfig, pool: PoolState):
+    """The proposal of ``config``'s POSHS over ``pool`` at ``STATE``, ε = 0, at an episode's
+    start (the belief uniform over the pool's known entries)."""
+    shs = make_poshs(config, HOME)
+    obs = Observation(*(jnp.int32(index) for index in STATE))
+    return shs.act(jax.random.key(SEED), pool, shs.begin(pool), obs, 0.0)[1]
+
+
 @pytest.mark.parametrize(
     ("tried", "q_values", "expected"),
     [
@@ -630,17 +642,14 @@ def test_the_greedy_proposal_is_the_best_tried_action(tried, q_values, expected)
     """The gated rule proposes, at ε = 0, the best of the actions the trusted entry has tried
     in this state (``none`` always counts as tried)."""
     config = PoshsConfig(capacity=3, acting="gates")
-    shs = make_poshs(config, HOME)
     pool = init_pool(config, HOME)
-    here = (0, 1, 4, 2)  # entry 0, activity 1, T index 4, H index 2
+    here = (0, *STATE)  # entry 0
     pool = pool._replace(
         active=pool.active.at[0].set(True),
         q=pool.q.at[here].set(jnp.asarray(q_values)),
         visits=pool.visits.at[(*here, jnp.asarray(tried))].set(1),
     )
-    obs = Observation(jnp.int32(1), jnp.int32(4), jnp.int32(2))
-    _, proposal = shs.act(jax.random.key(SEED), pool, shs.begin(pool), obs, 0.0)
-    assert int(proposal.action) == expected
+    assert int(_greedy_proposal(config, pool).action) == expected
 
 
 def test_an_action_tried_by_half_the_belief_is_not_known():
@@ -648,17 +657,12 @@ def test_an_action_tried_by_half_the_belief_is_not_known():
     (known needs more than half the belief), so the greedy proposal is ``none`` although incT's
     belief-weighted value is the higher."""
     config = PoshsConfig(capacity=3, acting="gates")
-    shs = make_poshs(config, HOME)
     pool = init_pool(config, HOME)
-    here = (1, 4, 2)  # activity 1, T index 4, H index 2
-    q = pool.q.at[(0, *here)].set(jnp.array([-0.2, -3.0, -3.0, -3.0, -1.0]))
-    q = q.at[(1, *here, SHS_NONE)].set(-1.0)
-    visits = pool.visits.at[(0, *here, INC_T)].set(1).at[(slice(0, 2), *here, SHS_NONE)].set(1)
+    q = pool.q.at[(0, *STATE)].set(jnp.array([-0.2, -3.0, -3.0, -3.0, -1.0]))
+    q = q.at[(1, *STATE, SHS_NONE)].set(-1.0)
+    visits = pool.visits.at[(0, *STATE, INC_T)].set(1).at[(slice(0, 2), *STATE, SHS_NONE)].set(1)
     pool = pool._replace(active=pool.active.at[:2].set(True), q=q, visits=visits)
-    obs = Observation(jnp.int32(1), jnp.int32(4), jnp.int32(2))
-    episode = shs.begin(pool)  # uniform over the two known entries
-    _, proposal = shs.act(jax.random.key(SEED), pool, episode, obs, 0.0)
-    assert int(proposal.action) == SHS_NONE
+    assert int(_greedy_proposal(config, pool).action) == SHS_NONE
 
 
 @pytest.mark.parametrize(("presses", "expected"), [(3, SHS_NONE), (4, INC_T)])
@@ -668,14 +672,12 @@ def test_a_press_pays_only_above_the_threshold(presses, expected):
     saving and cost, which does not pay; 4 give 5/9, which does, and the move is sure."""
     config = PoshsConfig(capacity=3)
     assert config.press_prior == 5.0 and config.press_threshold == 0.5
-    shs = make_poshs(config, HOME)
     pool = init_pool(config, HOME)
     pool = pool._replace(
         active=pool.active.at[0].set(True),
-        presses=pool.presses.at[0, 1, 4, 2, INC_T].set(presses),
+        presses=pool.presses.at[0, *STATE, INC_T].set(presses),
     )
-    obs = Observation(jnp.int32(1), jnp.int32(4), jnp.int32(2))
-    _, proposal = shs.act(jax.random.key(SEED), pool, shs.begin(pool), obs, 0.0)
+    proposal = _greedy_proposal(config, pool)
     assert int(proposal.action) == expected
     assert bool(proposal.sure)
 

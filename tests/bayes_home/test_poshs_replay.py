@@ -174,6 +174,13 @@ def test_the_logged_belief_is_the_public_filters_under_the_pool(replayed):
         np.testing.assert_allclose(np.asarray(log.belief)[:-1], expected, atol=1e-5)
 
 
+def _edited_pool(pool, edit):
+    """A copy of ``pool`` whose fields (writable NumPy arrays, by name) ``edit`` changed."""
+    fields = {name: np.array(value) for name, value in pool._asdict().items()}
+    edit(fields)
+    return type(pool)(**{name: jnp.asarray(value) for name, value in fields.items()})
+
+
 @pytest.mark.parametrize("case", ["12d_jsd", "12d_bayes"])
 def test_an_inactive_slot_is_no_one_to_match(params, case):
     """Each new-occupant rule compares the episode with the known entries only: a free slot that
@@ -184,10 +191,12 @@ def test_an_inactive_slot_is_no_one_to_match(params, case):
     [(_, of_c, _, _)] = _replay(
         config, params, init_pool(config, HOME), [(jax.random.key(SEED + 3), 1, 0.0)]
     )
-    stale = {name: np.array(value) for name, value in of_a._asdict().items()}
-    stale["mean"][1], stale["std"][1] = np.asarray(of_c.mean)[0], np.asarray(of_c.std)[0]
-    stale["seen"][1] = 1  # the Bayes rule's prior weighs a slot by its count
-    pool = type(of_a)(**{name: jnp.asarray(value) for name, value in stale.items()})
+
+    def stale_copy_of_c(fields):
+        fields["mean"][1], fields["std"][1] = np.asarray(of_c.mean)[0], np.asarray(of_c.std)[0]
+        fields["seen"][1] = 1  # the Bayes rule's prior weighs a slot by its count
+
+    pool = _edited_pool(of_a, stale_copy_of_c)
     assert np.asarray(pool.active).tolist() == [True, False, False]
     [(_, after, log, _)] = _replay(config, params, pool, [(jax.random.key(SEED + 4), 1, 0.0)])
     assert log.declared_new and int(log.updated_entry) == 1  # c is new: added in the free slot
@@ -222,12 +231,14 @@ def test_the_steps_after_the_episode_ends_change_nothing(params):
 def _close_pair(pool, shift_c: float):
     """``pool`` with its entry 0 copied into slot 1, the copy's temperatures ``shift_c`` warmer:
     two known occupants the readings can barely tell apart."""
-    copy = {name: np.array(value) for name, value in pool._asdict().items()}
-    for name in ("seen", "q", "visits", "presses", "mean", "std"):
-        copy[name][1] = copy[name][0]
-    copy["active"][1] = True
-    copy["mean"][1, :, 0] += shift_c
-    return type(pool)(**{name: jnp.asarray(value) for name, value in copy.items()})
+
+    def copy_entry_0(fields):
+        for name in ("seen", "q", "visits", "presses", "mean", "std"):
+            fields[name][1] = fields[name][0]
+        fields["active"][1] = True
+        fields["mean"][1, :, 0] += shift_c
+
+    return _edited_pool(pool, copy_entry_0)
 
 
 def test_a_split_belief_weighs_the_update_by_the_pools_own_rows(params):

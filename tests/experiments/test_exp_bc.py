@@ -12,6 +12,7 @@ import pytest
 from bayes_home.baselines.controller import NeuralShsConfig
 from bayes_home.cli import main
 from experiments.acting_rules import FOLDER, RULES, acting_rules_experiment, selected_rules
+from experiments.acting_rules import main as acting_rules_main
 from experiments.exp_bc import (
     DEFAULT_CONFIGS,
     NeuralExperimentConfig,
@@ -414,6 +415,14 @@ def test_rules_are_chosen_by_number_in_the_tables_order():
             selected_rules(numbers)
     with pytest.raises(ValueError, match=r"acting rules \['no such rule'\]: some of"):
         acting_rules_experiment(NeuralExperimentConfig(), ["no such rule"])
+
+
+def test_the_command_line_refuses_a_rule_number_before_running(capsys):
+    with pytest.raises(SystemExit) as done:
+        acting_rules_main(["--rules", "7", "--seeds", "1"])
+    assert done.value.code == 2
+    error = capsys.readouterr().err
+    assert "acting rules [7]: distinct numbers among 0 = 'gates, shadow training (before)'" in error
 
 
 def test_the_default_rule_is_table_2s_poshs_and_shares_are_recomputed(

@@ -18,11 +18,12 @@ def test_rows_list_the_bins_with_proposals_and_their_probability():
     calibration[0] = (0.0, 3.0)  # margin −1.0 … −0.9: 3 proposals, none matched
     calibration[12] = (6.0, 9.0)  # margin +0.2 … +0.3
     calibration[13] = (0.0, 0.01)  # decayed to almost nothing: left out
-    rows = neural_calibration.calibration_rows(calibration, 0.1)
+    probability = np.linspace(0.0, 1.0, 30)  # whatever the controller gave, listed as given
+    starts = np.arange(30) * 0.1 - 1.0
+    rows = neural_calibration.calibration_rows(calibration, probability, starts)
     assert [row[0] for row in rows] == pytest.approx([-1.0, 0.2])
-    # (matched + 1/2) / (proposed + 1): the controller's prior of one half-matched proposal
-    assert rows[0][1:] == pytest.approx((0.0, 3.0, 0.5 / 4.0))
-    assert rows[1][1:] == pytest.approx((6.0, 9.0, 6.5 / 10.0))
+    assert rows[0][1:] == pytest.approx((0.0, 3.0, probability[0]))
+    assert rows[1][1:] == pytest.approx((6.0, 9.0, probability[12]))
 
 
 def test_seed_lines_give_moves_per_phase():
