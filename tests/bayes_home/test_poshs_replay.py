@@ -228,6 +228,39 @@ def test_the_steps_after_the_episode_ends_change_nothing(params):
         _check_against_reference(config, before, after, log, memory)
 
 
+def test_an_activity_read_once_is_observed(params):
+    """A new entry takes the episode's mean for every activity with a valid reading, even a
+    single one; only activities never read keep the prior. The first episode is replayed with
+    all but one of an activity's valid readings dropped (the episode's belief filtered again
+    from the edited record, as playing it would have), and checked against the reference."""
+    config = CONFIGS["12d_jsd"]
+    reading = config.for_home(HOME).filter
+    shs = make_poshs(config, HOME)
+    play, end = _episode_functions(config, HOME)
+    pool = init_pool(config, HOME)
+    key, occupant, epsilon = _schedule(config)[0]
+    _, steps, traces = play(key, pool, params, occupant, epsilon)
+    record = jax.tree.map(np.asarray, steps.record)
+    valid = record.valid & record.active
+    counts = np.bincount(record.activity[valid], minlength=config.n_activities)
+    once = int(np.argmax(counts))  # the most-read activity, read ≥ 2 times
+    assert counts[once] >= 2
+    kept = valid & ((record.activity != once) | (np.cumsum(valid & (record.activity == once)) == 1))
+    steps = steps._replace(record=steps.record._replace(valid=jnp.asarray(kept)))
+    episode = shs.begin(pool)
+    belief, _ = filter_episode(
+        episode.params, steps.record.activity, steps.record.temperature,
+        steps.record.humidity, steps.record.valid, reading, state=episode.belief,
+    )  # fmt: skip
+    after, log = end(pool, episode._replace(belief=belief), steps, traces, jnp.int32(occupant))
+    memory = _memory(steps)
+    assert np.bincount(memory.activity[memory.valid], minlength=config.n_activities)[once] == 1
+    assert bool(log.declared_new) and int(log.updated_entry) == 0
+    _check_against_reference(config, pool, after, jax.tree.map(np.asarray, log), memory)
+    single = memory.temperature[memory.valid & (memory.activity == once)][0]
+    assert np.asarray(after.mean)[0, once, 0] == pytest.approx(single, abs=MOMENT_ATOL)
+
+
 def _close_pair(pool, shift_c: float):
     """``pool`` with its entry 0 copied into slot 1, the copy's temperatures ``shift_c`` warmer:
     two known occupants the readings can barely tell apart."""
