@@ -95,19 +95,22 @@ INDEPENDENT = "12d independent"  # the grid model whose readings are independent
 @dataclass(frozen=True)
 class NutsConfig:
     """NUTS settings: chains, kept draws and warm-up draws per chain, how chains run
-    (``"sequential"`` or ``"vectorized"``), the step-size adaptation target, a progress bar,
-    and the preference prior of the model."""
+    (``"sequential"`` or ``"vectorized"``), the step-size adaptation target, the deepest
+    trajectory tree (at most 2**depth − 1 leapfrog steps per draw: numpyro's 10 by default; a
+    smaller depth caps the cost of each draw for a quick look), a progress bar, and the
+    preference prior of the model."""
 
     num_chains: int = 2
     num_draws: int = 500
     num_warmup: int = 500
     chain_method: str = "sequential"
     target_accept_prob: float = 0.8
+    max_tree_depth: int = 10
     progress_bar: bool = False
     prior: PreferencePrior = field(default_factory=PreferencePrior)
 
     def __post_init__(self) -> None:
-        for name in ("num_chains", "num_draws", "num_warmup"):
+        for name in ("num_chains", "num_draws", "num_warmup", "max_tree_depth"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{name}={value!r}: must be an integer >= 1")
@@ -268,7 +271,11 @@ def fit_nuts(
     start = initial_preferences(episodes, n_occupants, n_activities, config.prior)
     init_params = _chain_initial_params(key_init, start, model, episodes, config, daily_aims)
     mcmc = MCMC(
-        NUTS(model, target_accept_prob=config.target_accept_prob),
+        NUTS(
+            model,
+            target_accept_prob=config.target_accept_prob,
+            max_tree_depth=config.max_tree_depth,
+        ),
         num_warmup=config.num_warmup,
         num_samples=config.num_draws,
         num_chains=config.num_chains,

@@ -42,6 +42,7 @@ STRIDE = 10  # NUTS sees every STRIDE-th valid reading of an episode (readings)
 NUM_CHAINS = 2  # NUTS chains (chains)
 NUM_WARMUP = 500  # NUTS warm-up iterations per chain, discarded (iterations)
 NUM_DRAWS = 500  # NUTS draws kept per chain (draws)
+MAX_TREE_DEPTH = 10  # NUTS's deepest trajectory tree: at most 2**depth - 1 leapfrog steps a draw
 NUTS_SEED = 2  # seed of the NUTS runs and of the predictive check (integer)
 PPC_REPLICATES = 50  # posterior draws replicated in the predictive check (replicates)
 
@@ -477,14 +478,20 @@ plt.show()
 # quick to fit, and still four readings where the occupant made one choice. `bayes-home
 # diagnose` uses every reading.
 #
-# **Small runs.** The test suite runs this notebook with one short chain and few episodes. That
-# run is for speed only; do not trust its numbers. The defaults (two chains of 500 warm-up and
-# 500 kept draws) are the ones to read.
+# **Small runs.** The test suite runs this notebook with one short chain, trees at most 5 deep
+# and few episodes. That run is for speed only; do not trust its numbers. The defaults (two
+# chains of 500 warm-up and 500 kept draws, trees up to 10 deep) are the ones to read.
 
 # %%
 thinned = jax.tree.map(lambda x: x[:, ::STRIDE], episodes)
 print("readings per episode for NUTS:", np.asarray(thinned.mask.sum(1)))
-nuts = NutsConfig(num_chains=NUM_CHAINS, num_draws=NUM_DRAWS, num_warmup=NUM_WARMUP, prior=PRIOR)
+nuts = NutsConfig(
+    num_chains=NUM_CHAINS,
+    num_draws=NUM_DRAWS,
+    num_warmup=NUM_WARMUP,
+    max_tree_depth=MAX_TREE_DEPTH,
+    prior=PRIOR,
+)
 key_12d, key_4d, key_ppc = jax.random.split(jax.random.key(NUTS_SEED), 3)
 trees = {}
 for name, n_activities, key in (("12d", 3, key_12d), ("4d", 1, key_4d)):

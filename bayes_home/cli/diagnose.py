@@ -128,6 +128,7 @@ def run_diagnose(args: argparse.Namespace) -> int:
         num_chains=args.chains,
         num_draws=args.draws,
         num_warmup=args.warmup,
+        max_tree_depth=args.max_tree_depth,
         chain_method=args.chain_method,
         progress_bar=not args.no_progress,
     )
@@ -184,6 +185,14 @@ def add_parser(subparsers) -> None:
     )
     parser.add_argument(
         "--warmup", type=_positive_int, default=500, help="warm-up draws per chain (default 500)"
+    )
+    parser.add_argument(
+        "--max-tree-depth",
+        type=_positive_int,
+        default=10,
+        metavar="D",
+        help="deepest NUTS trajectory tree, at most 2**D - 1 leapfrog steps per draw (default "
+        "10); a smaller D bounds the time of a quick look at a slowly mixing posterior",
     )
     parser.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
     parser.add_argument(

@@ -5,11 +5,12 @@ posterior, the log-likelihood group against numpyro's); recovery, convergence an
 comparisons need the diagnose defaults (2 chains x 500 draws, four fits): marked ``slow``."""
 
 import functools
+import inspect
 
 import jax
 import numpy as np
 import pytest
-from numpyro.infer import log_likelihood
+from numpyro.infer import NUTS, log_likelihood
 from scipy.special import softmax
 from scipy.stats import norm
 
@@ -120,11 +121,26 @@ def test_initial_preferences_split_episodes_by_temperature():
         ("num_draws", 2.5, "num_draws=2.5"),
         ("chain_method", "parallel", "chain_method='parallel'"),
         ("target_accept_prob", 1.0, "target_accept_prob=1.0"),
+        ("max_tree_depth", 0, "max_tree_depth=0"),
     ],
 )
 def test_nuts_config_rejects_bad_fields(field, value, message):
     with pytest.raises(ValueError, match=message):
         NutsConfig(**{field: value})
+
+
+def test_the_default_tree_depth_is_numpyros():
+    assert (
+        NutsConfig().max_tree_depth == inspect.signature(NUTS).parameters["max_tree_depth"].default
+    )
+
+
+def test_the_tree_depth_caps_each_draws_leapfrog_steps(activity_data):
+    """A depth-d tree takes at most 2**d − 1 leapfrog steps; at numpyro's default depth the
+    same short fit takes more than one step per draw."""
+    capped = NutsConfig(num_chains=1, num_draws=5, num_warmup=5, max_tree_depth=1)
+    mcmc = fit_nuts(jax.random.key(1), activity_data, 2, 3, capped)
+    assert int(mcmc.last_state.num_steps) == 1
 
 
 def test_fit_needs_an_episode_per_occupant():

@@ -1,10 +1,11 @@
 """Readings on a grid: finding a log's grid, and the discretised daily-aims model's NUTS fit,
 PPC and LOO beside the independent-readings and the continuous model.
 
-``make test`` checks the grid branch of ``run_diagnostics`` on a tiny fit (6 days, 30 draws:
-about 50 s, nearly all tracing and compiling four models). What the fit finds (sd posteriors
-free of the floor, LOO's order by many standard errors, the PPC's coverage) needs 16 days and
-200 draws, four minutes of NUTS: those checks are marked ``slow`` (``make test-slow``)."""
+``make test`` checks the grid branch of ``run_diagnostics`` on a tiny fit (6 days, 30 draws,
+trees at most 5 deep: about 25 s, most of it compiling four models). What the fit finds (sd
+posteriors free of the floor, LOO's order by many standard errors, the PPC's coverage) needs
+16 days and 200 draws, four minutes of NUTS: those checks are marked ``slow``
+(``make test-slow``)."""
 
 import jax
 import numpy as np
@@ -36,7 +37,10 @@ STD = np.broadcast_to(np.array([0.7, 0.05]), MEAN.shape)
 WITHIN_STD = np.array([0.01, 0.5])
 # Small chains: what is checked (floor-free sd, PPC, LOO order) is far beyond their noise.
 SMALL = NutsConfig(num_chains=1, num_draws=200, num_warmup=200)
-TINY_EPISODES, TINY = 6, NutsConfig(num_chains=1, num_draws=30, num_warmup=30)
+# The tiny fit's trees at most 5 deep (31 leapfrog steps a draw): 30 warm-up draws leave a
+# small step, and at the default depth of 10 its sampling took 65 s instead of 26 s.
+TINY_EPISODES = 6
+TINY = NutsConfig(num_chains=1, num_draws=30, num_warmup=30, max_tree_depth=5)
 pytestmark = pytest.mark.filterwarnings("ignore:Estimated shape parameter of Pareto")
 
 
@@ -112,8 +116,8 @@ def _means(summary, prefix):
 def test_the_grid_branch_fits_and_compares_four_models(tiny_result, tiny_episodes):
     """Plumbing: the four fits are kept and compared, the posterior records its grid, the
     summary has both spreads, and the PPC has a share per grid point. Even this tiny fit ranks
-    the daily-aims 12d model first: measured, it leads the 4d one by 17 nats (4.7 dse) and the
-    other two by 120 nats or more (5.5 dse or more)."""
+    the daily-aims 12d model first: measured, it leads the 4d one by 18 nats (4.7 dse) and the
+    other two by 114 nats or more (5.3 dse or more)."""
     loo = tiny_result.loo
     assert set(loo.index) == {"12d", "4d", INDEPENDENT, CONTINUOUS}
     assert set(tiny_result.trees) == set(loo.index)

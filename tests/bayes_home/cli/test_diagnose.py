@@ -1,7 +1,8 @@
 """``bayes-home diagnose`` on a log drawn from the model: its files, its output, its errors.
 
 Plumbing only: the command runs with tiny chains (2 chains of 25 draws after 10 warm-up draws,
-the fewest PSIS-LOO accepts comfortably), so the files' layout and the options' effect are
+the fewest PSIS-LOO accepts comfortably; trees at most 5 deep, as the short warm-up leaves a
+small step), so the files' layout and the options' effect are
 checked, not the statistics. Recovery, convergence, the identity posterior and the LOO ranking
 at the defaults (2 x 500 draws) are tested on data of the same shape (20 episodes of 120 valid
 steps) in ``tests/inference/test_diagnostics.py``.
@@ -28,7 +29,8 @@ from tests.bayes_home.cli.model_logs import TRUE_MEAN, TRUE_STD, model_log_colum
 
 LABELS = [0, 1] * 10  # two occupants x 10 episodes
 CHAINS, DRAWS = 2, 25
-TINY = ["--chains", str(CHAINS), "--draws", str(DRAWS), "--warmup", "10", "--no-progress"]
+SHORT = ["--draws", str(DRAWS), "--warmup", "10", "--max-tree-depth", "5", "--no-progress"]
+TINY = ["--chains", str(CHAINS), *SHORT]
 
 
 # Leaving out a whole episode moves the posterior a lot: PSIS warns (k > 0.7); loo.csv says so.
@@ -110,7 +112,7 @@ def no_plots(monkeypatch):
 
 def test_a_single_chain_runs(diagnosed, tmp_path, no_plots):
     folder, _, _ = diagnosed
-    options = ["--chains", "1", "--draws", str(DRAWS), "--warmup", "10", "--no-progress"]
+    options = ["--chains", "1", *SHORT]
     with contextlib.redirect_stdout(io.StringIO()):
         code = main(["diagnose", str(folder / "log.csv"), "--out", str(tmp_path), *options])
     assert code == 0
@@ -164,6 +166,33 @@ def test_an_unwritable_out_is_refused_before_the_fit(bad, diagnosed, tmp_path, c
     error = capsys.readouterr().err
     assert error.startswith(f"bayes-home diagnose: error: --out {out}: ")
     assert error.count("\n") == 1
+
+
+class _Recorded(Exception):
+    """Stops a command once the test has what it needs."""
+
+
+def test_the_sampler_gets_the_tree_depth_asked_for(diagnosed, tmp_path, monkeypatch):
+    asked = []
+
+    def record(key, episodes, episode_ids, n_occupants, config, grid):
+        asked.append(config.max_tree_depth)
+        raise _Recorded
+
+    monkeypatch.setattr(diagnose, "run_diagnostics", record)
+    log = str(diagnosed[0] / "log.csv")
+    for options in (["--max-tree-depth", "3"], []):
+        with pytest.raises(_Recorded):
+            main(["diagnose", log, "--out", str(tmp_path / "out"), *options])
+    assert asked == [3, 10]  # and numpyro's own default without the option
+
+
+def test_a_tree_depth_below_one_is_refused(diagnosed, capsys, tmp_path):
+    log = str(diagnosed[0] / "log.csv")
+    with pytest.raises(SystemExit) as stopped:
+        main(["diagnose", log, "--out", str(tmp_path / "out"), "--max-tree-depth", "0"])
+    assert stopped.value.code == 2
+    assert "--max-tree-depth" in capsys.readouterr().err
 
 
 def test_occupants_are_required_without_labels(capsys, tmp_path):
