@@ -27,6 +27,7 @@ class ReferencePool(NamedTuple):
     seen: np.ndarray  # (capacity,) int
     q: np.ndarray  # (capacity, 3, nT, nH, 5)
     visits: np.ndarray  # (capacity, 3, nT, nH, 5) int
+    presses: np.ndarray  # (capacity, 3, nT, nH, 5): what the occupant pressed where it acted
 
 
 class EpisodeMemory(NamedTuple):
@@ -42,6 +43,9 @@ class EpisodeMemory(NamedTuple):
     temperature: np.ndarray  # (S,) °C
     humidity: np.ndarray  # (S,) %RH
     valid: np.ndarray  # (S,) bool, a continue / leave step of a real step
+    temperature_index: np.ndarray  # (S,) grid index of ``temperature``
+    humidity_index: np.ndarray  # (S,) grid index of ``humidity``
+    occupant_action: np.ndarray  # (S,) continue, leave, incT, decT, incH, decH (0 … 5)
 
 
 def copy_pool(pool) -> ReferencePool:
@@ -53,6 +57,7 @@ def copy_pool(pool) -> ReferencePool:
         seen=np.array(pool.seen, np.int64),
         q=np.array(pool.q, np.float64),
         visits=np.array(pool.visits, np.int64),
+        presses=np.array(pool.presses, np.float64),
     )
 
 
@@ -99,6 +104,7 @@ def pool_step(pool: ReferencePool, memory: EpisodeMemory, declared_new: bool, ma
         pool.std[entry] = np.where(observed, std, np.asarray(prior_spread, np.float64))
         pool.q[entry] = 0.0
         pool.visits[entry] = 0
+        pool.presses[entry] = 0.0
     else:
         entry = matched
         m = moving_average
@@ -109,6 +115,19 @@ def pool_step(pool: ReferencePool, memory: EpisodeMemory, declared_new: bool, ma
     pool.active[entry] = True
     pool.seen[entry] += 1
     return pool, entry
+
+
+def count_presses(pool: ReferencePool, memory: EpisodeMemory, entry: int) -> ReferencePool:
+    """The entry's press counts after the episode: one more at every real step's (activity, T,
+    H) for the button the occupant pressed there, as an SHS action (incT … decH are SHS actions
+    0 … 3), or for ``none`` (4) when it did not set TH."""
+    presses = pool.presses.copy()
+    for t in np.flatnonzero(memory.active):
+        action = memory.occupant_action[t]
+        pressed = action - 2 if action >= 2 else 4
+        cell = (memory.activity[t], memory.temperature_index[t], memory.humidity_index[t])
+        presses[(entry, *cell, pressed)] += 1
+    return pool._replace(presses=presses)
 
 
 def q_learning(pool: ReferencePool, memory: EpisodeMemory, beliefs: np.ndarray,

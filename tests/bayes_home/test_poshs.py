@@ -696,11 +696,15 @@ def test_the_protocol_settings_reach_the_shs():
     assert shs.yield_on_override is False
 
 
-def test_run_poshs_defaults_are_the_papers_protocol():
-    """SPEC §8 A: 150 training episodes, then 50 test episodes per occupant."""
+def test_run_poshs_defaults_are_the_papers_protocol(params):
+    """SPEC §8 A: 150 training episodes, then 50 test episodes per occupant. The signature says
+    so, and a call without the counts logs 150 + 2 × 50 episodes (traced for its shapes only,
+    not compiled or run)."""
     defaults = inspect.signature(run_poshs).parameters
     assert defaults["train_episodes"].default == 150
     assert defaults["test_episodes"].default == 50
+    shapes = jax.eval_shape(lambda key: run_poshs(key, params, HOME, CONFIG), jax.random.key(0))
+    assert shapes.log.phase.shape == (150 + 2 * 50,)
 
 
 # ----------------------------------------------------------------------------------------------

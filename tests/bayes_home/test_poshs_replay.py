@@ -75,6 +75,9 @@ def _memory(steps) -> reference.EpisodeMemory:
         temperature=record.temperature,
         humidity=record.humidity,
         valid=record.valid & record.active,
+        temperature_index=record.temperature_index,
+        humidity_index=record.humidity_index,
+        occupant_action=record.occupant_action,
     )
 
 
@@ -107,6 +110,11 @@ def _check_against_reference(config, before, after, log, memory):
         config.moving_average, prior.mean_loc, prior.mean_scale, reading.floor,
     )  # fmt: skip
     assert int(log.updated_entry) == entry
+    # Identified: the known entry the final belief trusts most, none (−1) when declared new.
+    final = np.where(np.asarray(before.active), np.asarray(log.belief)[-1], -1.0)
+    assert int(log.identified) == (-1 if log.declared_new else int(np.argmax(final)))
+    expected = reference.count_presses(expected, memory, entry)
+    np.testing.assert_array_equal(np.asarray(after.presses), expected.presses)
     np.testing.assert_array_equal(np.asarray(after.active), expected.active)
     np.testing.assert_array_equal(np.asarray(after.seen), expected.seen)
     np.testing.assert_allclose(np.asarray(after.mean), expected.mean, atol=MOMENT_ATOL)
