@@ -2,7 +2,9 @@
 PPC and LOO beside the independent-readings and the continuous model.
 
 ``make test`` checks the grid branch of ``run_diagnostics`` on a tiny fit (6 days, 30 draws,
-trees at most 5 deep: about 25 s, most of it compiling four models). What the fit finds (sd
+trees at most 5 deep: about 60 s, most of it XLA compiling: the four samplers, and some 860
+single operations of the models evaluated outside jit, by numpyro's initialisation and by
+``to_datatree``). What the fit finds (sd
 posteriors free of the floor, LOO's order by many standard errors, the PPC's coverage) needs
 16 days and 200 draws, four minutes of NUTS: those checks are marked ``slow``
 (``make test-slow``)."""
@@ -38,7 +40,7 @@ WITHIN_STD = np.array([0.01, 0.5])
 # Small chains: what is checked (floor-free sd, PPC, LOO order) is far beyond their noise.
 SMALL = NutsConfig(num_chains=1, num_draws=200, num_warmup=200)
 # The tiny fit's trees at most 5 deep (31 leapfrog steps a draw): 30 warm-up draws leave a
-# small step, and at the default depth of 10 its sampling took 65 s instead of 26 s.
+# small step. Measured in a fresh process: 64 s in all at depth 5, 73 s at the default 10.
 TINY_EPISODES = 6
 TINY = NutsConfig(num_chains=1, num_draws=30, num_warmup=30, max_tree_depth=5)
 pytestmark = pytest.mark.filterwarnings("ignore:Estimated shape parameter of Pareto")
