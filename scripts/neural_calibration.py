@@ -68,6 +68,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from bayes_home.baselines.controller import (
         MARGIN_BIN,
         MARGIN_BINS,
+        MARGIN_LOW,
         calibrated_press_probability,
         margin_bin,
         run_neural_shs,
@@ -77,9 +78,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     letters = len(default_config(args.network).letters)
     # each bin's start, and a margin inside it at which the acting rule reads its probability
-    middles = (np.arange(MARGIN_BINS) + 0.5) * MARGIN_BIN - 1.0
+    bin_starts = MARGIN_LOW + np.arange(MARGIN_BINS) * MARGIN_BIN
+    middles = bin_starts + MARGIN_BIN / 2
     assert np.array_equal(np.asarray(margin_bin(middles)), np.arange(MARGIN_BINS))
-    bin_starts = middles - MARGIN_BIN / 2
     for n in args.occupant_counts:
         config = default_config(args.network).restrict([n], seeds=args.seeds)
         trained = (

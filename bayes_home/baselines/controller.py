@@ -79,6 +79,7 @@ from inference.novelty import EMBEDDING_SAMPLES, KS_ALPHA_LSTM, KS_ALPHA_TRANSFO
 __all__ = [
     "MARGIN_BIN",
     "MARGIN_BINS",
+    "MARGIN_LOW",
     "NETWORKS",
     "EmbeddingPool",
     "NeuralEpisode",
@@ -98,6 +99,7 @@ __all__ = [
 NETWORKS = {"lstm": LstmQNetwork, "transformer": TransformerQNetwork}
 MARGIN_BIN = 0.1  # [choice] width of a calibration bin of Q(a) − Q(none)
 MARGIN_BINS = 30  # … from −1 to 2 (the networks' margins exceed 1: README)
+MARGIN_LOW = -1.0  # where the first bin starts
 # SPEC §7: significance level of the KS test per network (paper: 0.18 LSTM, 0.11 Transformer).
 DEFAULT_ALPHA = {"lstm": KS_ALPHA_LSTM, "transformer": KS_ALPHA_TRANSFORMER}
 
@@ -313,9 +315,10 @@ def _begin(state: NeuralState) -> NeuralEpisode:
 
 
 def margin_bin(margin) -> jax.Array:
-    """The calibration bin (int32) of a margin Q(a) − Q(none): ``MARGIN_BIN`` wide from −1,
-    the ends open."""
-    return jnp.clip(jnp.floor((margin + 1.0) / MARGIN_BIN), 0, MARGIN_BINS - 1).astype(jnp.int32)
+    """The calibration bin (int32) of a margin Q(a) − Q(none): ``MARGIN_BIN`` wide from
+    ``MARGIN_LOW``, the ends open."""
+    bins = jnp.floor((margin - MARGIN_LOW) / MARGIN_BIN)
+    return jnp.clip(bins, 0, MARGIN_BINS - 1).astype(jnp.int32)
 
 
 def calibrated_press_probability(calibration, margin) -> jax.Array:

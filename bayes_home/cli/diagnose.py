@@ -179,26 +179,29 @@ def add_parser(subparsers) -> None:
         metavar="N",
         help="number of occupants (default: distinct names in the log's 'occupant' column)",
     )
-    parser.add_argument("--chains", type=_positive_int, default=2, help="chains (default 2)")
+    defaults = NutsConfig()  # the sampler's settings default to the library's
     parser.add_argument(
-        "--draws", type=_positive_int, default=500, help="kept draws per chain (default 500)"
-    )
+        "--chains", type=_positive_int, default=defaults.num_chains,
+        help="chains (default %(default)s)",
+    )  # fmt: skip
     parser.add_argument(
-        "--warmup", type=_positive_int, default=500, help="warm-up draws per chain (default 500)"
-    )
+        "--draws", type=_positive_int, default=defaults.num_draws,
+        help="kept draws per chain (default %(default)s)",
+    )  # fmt: skip
     parser.add_argument(
-        "--max-tree-depth",
-        type=_positive_int,
-        default=10,
-        metavar="D",
+        "--warmup", type=_positive_int, default=defaults.num_warmup,
+        help="warm-up draws per chain (default %(default)s)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--max-tree-depth", type=_positive_int, default=defaults.max_tree_depth, metavar="D",
         help="deepest NUTS trajectory tree, at most 2**D - 1 leapfrog steps per draw (default "
-        "10); a smaller D bounds the time of a quick look at a slowly mixing posterior",
-    )
+        "%(default)s); a smaller D bounds the time of a quick look at a slowly mixing posterior",
+    )  # fmt: skip
     parser.add_argument("--seed", type=int, default=0, help="PRNG seed (default 0)")
     parser.add_argument(
         "--chain-method",
         choices=CHAIN_METHODS,
-        default="sequential",
+        default=defaults.chain_method,
         help="run chains one after another (default, fastest on CPU) or vectorised",
     )
     add_readings_argument(parser)

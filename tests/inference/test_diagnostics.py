@@ -136,8 +136,8 @@ def test_the_default_tree_depth_is_numpyros():
 
 
 def test_the_tree_depth_caps_each_draws_leapfrog_steps(activity_data):
-    """A depth-d tree takes at most 2**d − 1 leapfrog steps; at numpyro's default depth the
-    same short fit takes more than one step per draw."""
+    """A depth-d tree takes at most 2**d − 1 leapfrog steps: one at depth 1 (at numpyro's
+    default depth the same short fit's last draw took 5, measured)."""
     capped = NutsConfig(num_chains=1, num_draws=5, num_warmup=5, max_tree_depth=1)
     mcmc = fit_nuts(jax.random.key(1), activity_data, 2, 3, capped)
     assert int(mcmc.last_state.num_steps) == 1

@@ -4,10 +4,9 @@ PPC and LOO beside the independent-readings and the continuous model.
 ``make test`` checks the grid branch of ``run_diagnostics`` on a tiny fit (6 days, 30 draws,
 trees at most 5 deep: about 60 s, most of it XLA compiling: the four samplers, and some 860
 single operations of the models evaluated outside jit, by numpyro's initialisation and by
-``to_datatree``). What the fit finds (sd
-posteriors free of the floor, LOO's order by many standard errors, the PPC's coverage) needs
-16 days and 200 draws, four minutes of NUTS: those checks are marked ``slow``
-(``make test-slow``)."""
+``to_datatree``). What the fit finds (sd posteriors free of the floor, LOO's order by many
+standard errors, the PPC's coverage) needs 16 days and 200 draws, four minutes of NUTS: those
+checks are marked ``slow`` (``make test-slow``)."""
 
 import jax
 import numpy as np

@@ -2,10 +2,10 @@
 
 Plumbing only: the command runs with tiny chains (2 chains of 25 draws after 10 warm-up draws,
 the fewest PSIS-LOO accepts comfortably; trees at most 5 deep, as the short warm-up leaves a
-small step), so the files' layout and the options' effect are
-checked, not the statistics. Recovery, convergence, the identity posterior and the LOO ranking
-at the defaults (2 x 500 draws) are tested on data of the same shape (20 episodes of 120 valid
-steps) in ``tests/inference/test_diagnostics.py``.
+small step), so the files' layout and the options' effect are checked, not the statistics.
+Recovery, convergence, the identity posterior and the LOO ranking at the defaults (2 x 500
+draws) are tested on data of the same shape (20 episodes of 120 valid steps) in
+``tests/inference/test_diagnostics.py``.
 """
 
 import contextlib
@@ -23,7 +23,7 @@ import xarray as xr
 from bayes_home.cli import diagnose, main
 from bayes_home.cli.diagnose import OUTPUT_FILES, write_outputs
 from bayes_home.steplog import write_step_log
-from inference.diagnostics import IDENTITY_VARIABLE, DiagnosticsResult
+from inference.diagnostics import IDENTITY_VARIABLE, DiagnosticsResult, NutsConfig
 from models import episode_batch
 from tests.bayes_home.cli.model_logs import TRUE_MEAN, TRUE_STD, model_log_columns
 
@@ -184,7 +184,7 @@ def test_the_sampler_gets_the_tree_depth_asked_for(diagnosed, tmp_path, monkeypa
     for options in (["--max-tree-depth", "3"], []):
         with pytest.raises(_Recorded):
             main(["diagnose", log, "--out", str(tmp_path / "out"), *options])
-    assert asked == [3, 10]  # and numpyro's own default without the option
+    assert asked == [3, NutsConfig().max_tree_depth]  # the library's default without it
 
 
 def test_a_tree_depth_below_one_is_refused(diagnosed, capsys, tmp_path):
