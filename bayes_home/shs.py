@@ -30,6 +30,7 @@ pressing it for them pay: :func:`press_threshold`), the older gates :func:`belie
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -347,20 +348,40 @@ def play_episode(shs: Shs, home: HomeConfig, applied: bool):
     return play
 
 
-def run_episode(shs: Shs, home: HomeConfig, applied: bool, learning: bool, phase: int):
+def run_episode(shs: Shs, home: HomeConfig, applied: bool, learning, phase):
     """``run(key, state, home_params, occupant, epsilon) -> (state, log)``: one episode of the
     protocol, played (``applied`` or in shadow mode) and ended (``learning`` or not); ``phase``
-    (0 training, 1 test) goes into the log."""
+    (0 training, 1 test) goes into the log. ``learning`` and ``phase`` are a Python bool and int,
+    or traced values (one program then serves both phases: ``learning`` picks, with
+    ``lax.cond``, which of ``end_episode``'s two forms runs; the SHS still gets a Python bool)."""
     play = play_episode(shs, home, applied)
 
+    def end(learns: bool, key_learn, state, episode, played):
+        return shs.end_episode(key_learn if learns else None, state, episode, played, learns)
+
     def run(key, state, home_params: HomeParams, occupant, epsilon):
+        static = isinstance(learning, bool)
         key_learn = None
-        if shs.random_learning and learning:
+        if shs.random_learning and static and learning:
             key, key_learn = jax.random.split(key)
+        elif shs.random_learning and not static:  # the play key as the static forms have it
+            key, key_learn = jax.lax.cond(
+                learning, lambda k: tuple(jax.random.split(k)), lambda k: (k, k), key
+            )
         episode, steps, traces = play(key, state, home_params, occupant, epsilon)
         occupant = jnp.asarray(occupant, jnp.int32)
-        played = PlayedEpisode(jnp.int32(phase), occupant, steps, traces)
-        return shs.end_episode(key_learn, state, episode, played, learning)
+        played = PlayedEpisode(jnp.asarray(phase, jnp.int32), occupant, steps, traces)
+        if static:
+            return end(learning, key_learn, state, episode, played)
+        return jax.lax.cond(
+            learning,
+            functools.partial(end, True),
+            functools.partial(end, False),
+            key_learn,
+            state,
+            episode,
+            played,
+        )
 
     return run
 
@@ -381,26 +402,40 @@ def run_protocol(
     state updated only if ``shs.learns_at_test``. Keys and occupants: :func:`plan_protocol`.
     ``home_params`` holds the frozen occupants (computed outside any jit). jit with ``shs``,
     ``home`` and the episode counts static; vmap over ``key`` and ``home_params`` for many seeds.
+    Trained applied, training and test episodes are one scan (one episode program to compile,
+    its phase, ε and learning flag read per episode); trained in shadow mode, a scan per phase.
     """
     n_occupants = home_params.pmv.shape[0]
     plan = plan_protocol(shs, key, n_occupants, train_episodes, test_episodes)
-    training = run_episode(shs, home, not shs.shadow_training, learning=True, phase=0)
-    testing = run_episode(shs, home, True, learning=shs.learns_at_test, phase=1)
-
-    def train_step(state, inputs):
-        key, occupant, index = inputs
-        epsilon = shs.exploration(index, train_episodes)
-        return training(key, state, home_params, occupant, epsilon)
-
-    def test_step(state, inputs):
-        key, occupant = inputs
-        return testing(key, state, home_params, occupant, shs.test_epsilon)
-
-    state, train_log = jax.lax.scan(
-        train_step,
-        shs.init(plan.init_key),
-        (plan.train_keys, plan.train_occupants, jnp.arange(train_episodes)),
+    keys = jnp.concatenate([plan.train_keys, plan.test_keys])
+    occupants = jnp.concatenate([plan.train_occupants, plan.test_occupants])
+    total = keys.shape[0]
+    # Episodes played the same way (applied or in shadow mode) run as one scan, so their step
+    # program is compiled once: training and test together unless training is in shadow mode.
+    segments = (
+        ((0, train_episodes), (train_episodes, total)) if shs.shadow_training else ((0, total),)
     )
-    state, test_log = jax.lax.scan(test_step, state, (plan.test_keys, plan.test_occupants))
-    log = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), train_log, test_log)
+    state, logs = shs.init(plan.init_key), []
+    for start, stop in segments:
+        applied = start >= train_episodes or not shs.shadow_training
+        mixed = start < train_episodes < stop
+
+        def step(state, inputs, start=start, applied=applied, mixed=mixed):
+            key, occupant, index = inputs
+            test = index >= train_episodes
+            if mixed:  # traced: which episodes learn is data of this one program
+                phase = test.astype(jnp.int32)
+                learning = True if shs.learns_at_test else ~test
+            else:
+                phase = int(start >= train_episodes)
+                learning = phase == 0 or shs.learns_at_test
+            epsilon = jnp.where(test, shs.test_epsilon, shs.exploration(index, train_episodes))
+            run = run_episode(shs, home, applied, learning, phase)
+            return run(key, state, home_params, occupant, epsilon)
+
+        state, log = jax.lax.scan(
+            step, state, (keys[start:stop], occupants[start:stop], jnp.arange(start, stop))
+        )
+        logs.append(log)
+    log = jax.tree.map(lambda *parts: jnp.concatenate(parts), *logs)
     return ProtocolResult(log=log, state=state)

@@ -27,10 +27,11 @@ from bayes_home.devices import (
     shard_batch,
 )
 from bayes_home.occupants import save_occupants, train_occupants
-from bayes_home.poshs import PoshsConfig, run_poshs
+from bayes_home.poshs import run_poshs
 from bayes_home.simulation import simulate_chunks
 from experiments.exp_a import ExpAConfig
 from experiments.runner import run_shs_on_seeds
+from experiments.settings import experiment_poshs_config
 
 EPISODES, CHUNK, SEED = 7, 5, 3  # 2 occupants × 7 episodes in chunks of 5: odd chunks, padded
 POSHS_SEEDS, POSHS_TRAIN, POSHS_TEST = 3, 4, 2  # 3 seeds on 2 devices: one padding seed
@@ -40,9 +41,10 @@ ROOT = Path(__file__).resolve().parents[2]  # the repository: the subprocess imp
 
 
 def compute(trained) -> dict[str, np.ndarray]:
-    """Occupant training of two seeds (``map_over_devices``), ``simulate`` in chunks and the POSHS
-    on three seeds (``run_shs_on_seeds``): every array, by name. ``trained`` is the test
-    process's, so simulate and the POSHS get the same occupants on both sides."""
+    """Occupant training of two seeds (``map_over_devices``), ``simulate`` in chunks and the
+    experiments' POSHS (trained applied) on three seeds (``run_shs_on_seeds``): every array, by
+    name. ``trained`` is the test process's, so simulate and the POSHS get the same occupants on
+    both sides."""
     arrays = {}
     runs = map_over_devices(lambda seed: train_occupants(seed, trained.config), TRAINING_SEEDS)
     for seed, run in zip(TRAINING_SEEDS, runs, strict=True):
@@ -53,7 +55,13 @@ def compute(trained) -> dict[str, np.ndarray]:
             arrays[f"simulate_{first}_{name}"] = np.asarray(values)
     settings = ExpAConfig(seeds=POSHS_SEEDS, train_episodes=POSHS_TRAIN)
     result = run_shs_on_seeds(
-        run_poshs, "poshs", settings, PoshsConfig(), POSHS_TRAIN, POSHS_TEST, [trained] * 3
+        run_poshs,
+        "poshs",
+        settings,
+        experiment_poshs_config(),
+        POSHS_TRAIN,
+        POSHS_TEST,
+        [trained] * 3,
     )
     for i, leaf in enumerate(jax.tree.leaves(result)):
         arrays[f"poshs_{i}"] = np.asarray(leaf)

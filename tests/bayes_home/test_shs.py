@@ -322,12 +322,21 @@ def test_plan_splits_an_init_key_only_for_a_random_init(random_init):
 run_jit = jax.jit(run_protocol, static_argnums=(0, 3, 4, 5))
 
 
+@pytest.mark.parametrize("shadow_training", [True, False])
 @pytest.mark.parametrize("learns_at_test", [False, True])
-def test_protocol_phases_occupants_epsilon_and_learning(params, learns_at_test):
+def test_protocol_phases_occupants_epsilon_and_learning(params, learns_at_test, shadow_training):
+    """Trained applied, training and test episodes run as one scan (their phase, ε and learning
+    then traced values): each episode sees what it sees with a scan per phase."""
+
     def exploration(index, episodes):
         return index / episodes  # ε of training episode x: x / E, to see it arrive
 
-    shs = idle_shs(exploration=exploration, test_epsilon=0.25, learns_at_test=learns_at_test)
+    shs = idle_shs(
+        exploration=exploration,
+        test_epsilon=0.25,
+        learns_at_test=learns_at_test,
+        shadow_training=shadow_training,
+    )
     result = run_jit(shs, jax.random.key(0), params, HOME, TRAIN_EPISODES, TEST_EPISODES)
     log = jax.tree.map(np.asarray, result.log)
     phase, occupant, epsilon, learning, *seen, key_data, no_key, totals = log
@@ -361,16 +370,20 @@ def test_run_episode_logs_an_int32_occupant_and_its_phase(params):
     assert int(state) == 7 and all(int(count) == 7 for count in seen)
 
 
-def test_protocol_splits_an_init_key_and_a_learning_key_only_for_learning_episodes(params):
+@pytest.mark.parametrize("shadow_training", [True, False])
+def test_protocol_splits_an_init_key_and_a_learning_key_only_for_learning_episodes(
+    params, shadow_training
+):
     """random_init and random_learning: ``init`` gets the plan's init key (here it starts the
     count at a randint of it, re-derived from the plan), each learning episode's key is split and
     the second half goes to ``end_episode`` (jax.random.split of the plan's episode key); test
-    episodes that do not learn get None."""
+    episodes that do not learn get None, also when they share a scan with the training ones."""
 
     def init(key):
         return jax.random.randint(key, (), 100, 200, jnp.int32)
 
-    shs = idle_shs(random_init=True, random_learning=True)._replace(init=init)
+    facts = {"random_init": True, "random_learning": True, "shadow_training": shadow_training}
+    shs = idle_shs(**facts)._replace(init=init)
     result = run_jit(shs, jax.random.key(4), params, HOME, 3, 1)
     *_, key_data, no_key, _ = jax.tree.map(np.asarray, result.log)
     plan = plan_protocol(shs, jax.random.key(4), 2, 3, 1)
