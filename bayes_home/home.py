@@ -142,7 +142,8 @@ class Home(NamedTuple):
 
     # (key, params, occupant, epsilon=0.0) -> (Observation, HomeState)
     reset: Callable[..., tuple[Observation, HomeState]]
-    # (key, state, shs_action, params, epsilon=0.0) -> (obs, state, shs_reward, done, record)
+    # (key, state, shs_action, params, epsilon=0.0, shs_applied=None)
+    #   -> (obs, state, shs_reward, done, record)
     step: Callable[..., tuple[Observation, HomeState, jax.Array, jax.Array, StepRecord]]
     # (key, state, shs_action, params, epsilon, alpha, learning) -> (state, tables, record, exp.)
     transition: Callable[..., tuple[HomeState, OccupantTables, StepRecord, Experience]]
@@ -292,8 +293,9 @@ def pressable_buttons(home: HomeConfig, t_index, h_index, learning: bool) -> jax
 
 
 def _transition(home: HomeConfig, training: TrainingConfig, key, state: HomeState, shs_action,
-                params: HomeParams, epsilon, alpha, learning):  # fmt: skip
-    """One primitive step; with ``learning`` the occupant's Q-tables are updated.
+                params: HomeParams, epsilon, alpha, learning, shs_applied=None):  # fmt: skip
+    """One primitive step; with ``learning`` the occupant's Q-tables are updated. ``shs_applied``
+    (a Python bool, or traced: one program for both modes) overrides ``home.shs_applied``.
 
     Returns (state, tables, record, experience)."""
     key_activity, key_setting, key_root = jax.random.split(key, 3)
@@ -303,7 +305,12 @@ def _transition(home: HomeConfig, training: TrainingConfig, key, state: HomeStat
     shs_action = jnp.asarray(shs_action, jnp.int32)
     # 1. The SHS acts first (unless it is in shadow mode).
     t_index, h_index = state.temperature_index, state.humidity_index
-    if home.shs_applied:
+    applied = home.shs_applied if shs_applied is None else shs_applied
+    if not isinstance(applied, bool):  # traced: ``none`` moves nothing
+        t_index, h_index = _move(
+            t_index, h_index, jnp.where(applied, shs_action, SHS_NONE), n_t, n_h
+        )
+    elif applied:
         t_index, h_index = _move(t_index, h_index, shs_action, n_t, n_h)
     # 2. The occupant: activity level, then (if it sets TH) the option, one primitive.
     k = state.activity
@@ -394,9 +401,12 @@ def make_home(home: HomeConfig, training: TrainingConfig | None = None) -> Home:
     training = TrainingConfig() if training is None else training
     transition = functools.partial(_transition, home, training)
 
-    def step(key, state, shs_action, params: HomeParams, epsilon=0.0):
-        """Gymnax-style step with frozen occupants: (obs, state, shs_reward, done, record)."""
-        new_state, _, record, _ = transition(key, state, shs_action, params, epsilon, 0.0, False)
+    def step(key, state, shs_action, params: HomeParams, epsilon=0.0, shs_applied=None):
+        """Gymnax-style step with frozen occupants: (obs, state, shs_reward, done, record);
+        ``shs_applied`` as in ``_transition``."""
+        new_state, _, record, _ = transition(
+            key, state, shs_action, params, epsilon, 0.0, False, shs_applied
+        )
         return _observe(new_state), new_state, record.shs_reward, new_state.done, record
 
     return Home(

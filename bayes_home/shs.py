@@ -314,10 +314,12 @@ def plan_protocol(
     )
 
 
-def play_episode(shs: Shs, home: HomeConfig, applied: bool):
+def play_episode(shs: Shs, home: HomeConfig, applied):
     """``play(key, state, home_params, occupant, epsilon) -> (episode, steps, traces)``: one
-    episode with the SHS acting; ``applied`` (Python bool) says whether its actions change TH."""
-    env = make_home(dataclasses.replace(home, shs_applied=applied))
+    episode with the SHS acting; ``applied`` (a Python bool, or traced: one program for both
+    modes) says whether its actions change TH."""
+    static = isinstance(applied, bool)
+    env = make_home(dataclasses.replace(home, shs_applied=applied) if static else home)
 
     def play(key, state, home_params: HomeParams, occupant, epsilon):
         key_reset, key_steps = jax.random.split(key)
@@ -329,10 +331,14 @@ def play_episode(shs: Shs, home: HomeConfig, applied: bool):
             seen = HomeView(observation, home_state, home_params) if shs.sees_home else observation
             episode, proposal = shs.act(key_act, state, episode, seen, epsilon)
             action = proposal.action
-            if applied:  # ahead of the occupant only when sure, and not after being overruled
-                action = jnp.where(proposal.sure & ~overridden, action, SHS_NONE)
+            # ahead of the occupant only when sure, and not after being overruled
+            gated = jnp.where(proposal.sure & ~overridden, action, SHS_NONE)
+            if not static:
+                action = jnp.where(applied, gated, action)
+            elif applied:
+                action = gated
             next_observation, home_state, shs_reward, done, record = env.step(
-                key_env, home_state, action, home_params
+                key_env, home_state, action, home_params, shs_applied=None if static else applied
             )
             overridden = yields(overridden, action, record.occupant_action, shs.yield_on_override)
             lived = Step(observation, action, shs_reward, next_observation, done, record)
@@ -402,40 +408,26 @@ def run_protocol(
     state updated only if ``shs.learns_at_test``. Keys and occupants: :func:`plan_protocol`.
     ``home_params`` holds the frozen occupants (computed outside any jit). jit with ``shs``,
     ``home`` and the episode counts static; vmap over ``key`` and ``home_params`` for many seeds.
-    Trained applied, training and test episodes are one scan (one episode program to compile,
-    its phase, ε and learning flag read per episode); trained in shadow mode, a scan per phase.
+    Training and test episodes are one scan (one episode program to compile): their phase, ε,
+    mode (shadow or applied) and learning flag are data of each episode.
     """
     n_occupants = home_params.pmv.shape[0]
     plan = plan_protocol(shs, key, n_occupants, train_episodes, test_episodes)
     keys = jnp.concatenate([plan.train_keys, plan.test_keys])
     occupants = jnp.concatenate([plan.train_occupants, plan.test_occupants])
-    total = keys.shape[0]
-    # Episodes played the same way (applied or in shadow mode) run as one scan, so their step
-    # program is compiled once: training and test together unless training is in shadow mode.
-    segments = (
-        ((0, train_episodes), (train_episodes, total)) if shs.shadow_training else ((0, total),)
+
+    def step(state, inputs):
+        key, occupant, index = inputs
+        test = index >= train_episodes
+        # One scan over both phases, so the episode program is compiled once: where the phases
+        # differ (shadow training, learning at test) the difference is per-episode data.
+        applied = test if shs.shadow_training else True
+        learning = True if shs.learns_at_test else ~test
+        epsilon = jnp.where(test, shs.test_epsilon, shs.exploration(index, train_episodes))
+        run = run_episode(shs, home, applied, learning, test.astype(jnp.int32))
+        return run(key, state, home_params, occupant, epsilon)
+
+    state, log = jax.lax.scan(
+        step, shs.init(plan.init_key), (keys, occupants, jnp.arange(keys.shape[0]))
     )
-    state, logs = shs.init(plan.init_key), []
-    for start, stop in segments:
-        applied = start >= train_episodes or not shs.shadow_training
-        mixed = start < train_episodes < stop
-
-        def step(state, inputs, start=start, applied=applied, mixed=mixed):
-            key, occupant, index = inputs
-            test = index >= train_episodes
-            if mixed:  # traced: which episodes learn is data of this one program
-                phase = test.astype(jnp.int32)
-                learning = True if shs.learns_at_test else ~test
-            else:
-                phase = int(start >= train_episodes)
-                learning = phase == 0 or shs.learns_at_test
-            epsilon = jnp.where(test, shs.test_epsilon, shs.exploration(index, train_episodes))
-            run = run_episode(shs, home, applied, learning, phase)
-            return run(key, state, home_params, occupant, epsilon)
-
-        state, log = jax.lax.scan(
-            step, state, (keys[start:stop], occupants[start:stop], jnp.arange(start, stop))
-        )
-        logs.append(log)
-    log = jax.tree.map(lambda *parts: jnp.concatenate(parts), *logs)
     return ProtocolResult(log=log, state=state)

@@ -258,6 +258,33 @@ def test_shs_acts_before_the_occupant_only_when_applied(home):
     np.testing.assert_array_equal(record.shs_reward[:4], [-1, -1, -1, 0])
 
 
+def test_a_traced_shs_applied_gives_each_modes_step():
+    """One program for both modes (the SHS protocol's training and test episodes): ``step`` with
+    ``shs_applied`` traced gives, bit for bit, the records of the applied and the shadow home."""
+    env = make_home(SHADOW_HOME, TRAINING)  # the override, not the config, decides
+    shs = jnp.array([INC_T, INC_T, DEC_H] + [SHS_NONE] * (N_STEPS - 3), jnp.int32)
+    params = home_params((UNFUSSY,), HOME, forced_tables())
+
+    @jax.jit
+    def run(applied, key, params, occupant, epsilon):  # all traced, as run_episode has them
+        key_reset, key_steps = jax.random.split(key)
+        _, state = env.reset(key_reset, params, occupant, epsilon)
+
+        def one_step(state, inputs):
+            key_step, shs_action = inputs
+            _, state, _, _, record = env.step(key_step, state, shs_action, params, epsilon, applied)
+            return state, record
+
+        return jax.lax.scan(one_step, state, (jax.random.split(key_steps, N_STEPS), shs))[1]
+
+    for home in (HOME, SHADOW_HOME):
+        expected = run_episode(forced_tables(), home=home, shs_actions=shs)[1]
+        got = run(jnp.bool_(home.shs_applied), jax.random.key(0), params, 0, 0.0)
+        got = jax.tree.map(np.asarray, got)
+        for name, want in expected._asdict().items():
+            np.testing.assert_array_equal(getattr(got, name), want, err_msg=name)
+
+
 def test_occupant_th_primitive_follows_the_applied_shs_action():
     always_set = np.full((3, 40), SET_TH)
     shs = jnp.array([INC_T] + [SHS_NONE] * (N_STEPS - 1))
