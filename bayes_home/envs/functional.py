@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bayes_home.config import ACTIVITY_LENGTH, N_ACTIVITIES, HomeConfig
+from bayes_home.config import ACTIVITY_LENGTH, N_ACTIVITIES, HomeConfig, TrainingConfig
 from bayes_home.home import OCCUPANT_ACTIONS, SHS_ACTIONS, HomeParams, HomeState, make_home
 from bayes_home.occupants import TrainedOccupants
 
@@ -108,20 +108,22 @@ def _reset_info(home: HomeConfig, state: EnvState) -> dict[str, jax.Array]:
     return dict(zip(RESET_INFO_NAMES, values, strict=True))
 
 
-def make_functional_env(
-    occupants: TrainedOccupants, reward: str = "imitation", shadow: bool = False
-) -> FunctionalEnv:
-    """The functional environment of a household of frozen occupants, rewarded by ``reward``
-    (one of ``REWARDS``). With ``shadow`` the agent's actions are scored, not applied (SPEC §4:
-    how the paper's SHSs train). ``default_params`` holds these occupants; params of another
-    household trained with the same configuration fit too."""
-    if reward not in REWARDS:
-        raise ValueError(f"reward = {reward!r} is not allowed: one of {list(REWARDS)}")
-    if not isinstance(shadow, bool):
-        raise ValueError(f"shadow = {shadow!r} is not allowed: True or False")
-    home_config = dataclasses.replace(occupants.config.home, shs_applied=not shadow)
-    home = make_home(home_config, occupants.config.training)
-    n_occupants = len(occupants.config.occupants)
+class _EnvFunctions(NamedTuple):
+    reset: Callable[..., tuple[jax.Array, EnvState]]
+    reset_occupant: Callable[..., tuple[jax.Array, EnvState]]
+    step: Callable[..., tuple]
+    step_env: Callable[..., tuple]
+    reset_info: Callable[[EnvState], dict]
+
+
+@functools.cache
+def _env_functions(
+    home_config: HomeConfig, training: TrainingConfig, n_occupants: int, reward: str
+) -> _EnvFunctions:
+    """The environment's pure functions for a configuration: the same function objects for
+    every household of that configuration (its occupants are ``params``), so code that jits
+    them (the Gymnasium environments) compiles once per configuration, not per environment."""
+    home = make_home(home_config, training)
 
     def reset_occupant(key, params: EnvParams, occupant):
         _, home_state = home.reset(key, params.home, occupant)
@@ -159,12 +161,27 @@ def make_functional_env(
         state = jax.tree.map(lambda new, old: jnp.where(done, new, old), reset_state, state)
         return jnp.where(done, reset_observation, observation), state, chosen, done, info
 
+    return _EnvFunctions(
+        reset, reset_occupant, step, step_env, functools.partial(_reset_info, home_config)
+    )
+
+
+def make_functional_env(
+    occupants: TrainedOccupants, reward: str = "imitation", shadow: bool = False
+) -> FunctionalEnv:
+    """The functional environment of a household of frozen occupants, rewarded by ``reward``
+    (one of ``REWARDS``). With ``shadow`` the agent's actions are scored, not applied (SPEC §4:
+    how the paper's SHSs train). ``default_params`` holds these occupants; params of another
+    household trained with the same configuration fit too."""
+    if reward not in REWARDS:
+        raise ValueError(f"reward = {reward!r} is not allowed: one of {list(REWARDS)}")
+    if not isinstance(shadow, bool):
+        raise ValueError(f"shadow = {shadow!r} is not allowed: True or False")
+    config = occupants.config
+    home_config = dataclasses.replace(config.home, shs_applied=not shadow)
+    functions = _env_functions(home_config, config.training, len(config.occupants), reward)
     return FunctionalEnv(
-        reset=reset,
-        reset_occupant=reset_occupant,
-        step=step,
-        step_env=step_env,
-        reset_info=functools.partial(_reset_info, home_config),
+        **functions._asdict(),
         default_params=EnvParams(occupants.params()),
         action_space=lambda params=None: gymnasium.spaces.Discrete(len(SHS_ACTIONS)),
         observation_space=lambda params=None: observation_space(home_config),

@@ -8,6 +8,7 @@ every ``reset()`` without a seed splits that key, so a seeded reset fixes everyt
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import gymnasium
@@ -24,6 +25,31 @@ __all__ = ["SmartHomeEnv", "key_from_generator"]
 def key_from_generator(generator: np.random.Generator) -> jax.Array:
     """A JAX key drawn from a seeded NumPy generator (how a Gymnasium seed becomes a JAX key)."""
     return jax.random.key(int(generator.integers(0, 2**31 - 1)))
+
+
+@functools.cache
+def _compiled_calls(reset, reset_occupant, step_env, reset_info):
+    """The jitted ``start(key, params, occupant=None) -> (key, observation, state, info)`` and
+    ``step(key, state, action, params) -> (key, state, packed outcome)`` of an environment's
+    functions: one pair per configuration (``make_functional_env`` gives the same functions), so
+    a second environment of a configuration compiles nothing."""
+
+    def start(key, params, occupant=None):
+        key, key_reset = jax.random.split(key)
+        if occupant is None:  # one drawn uniformly
+            observation, state = reset(key_reset, params)
+        else:
+            observation, state = reset_occupant(key_reset, params, occupant)
+        return key, observation, state, reset_info(state)
+
+    def step(key, state, action, params):
+        key, key_step = jax.random.split(key)
+        observation, state, reward, terminated, truncated, info = step_env(
+            key_step, state, action, params
+        )
+        return key, state, pack(observation, reward, terminated, truncated, info)
+
+    return jax.jit(start), jax.jit(step)
 
 
 class SmartHomeEnv(gymnasium.Env):
@@ -55,29 +81,13 @@ class SmartHomeEnv(gymnasium.Env):
         self.action_space = self.functional.action_space()
         self.observation_space = self.functional.observation_space()
         self.occupant_names = self.household.names
-        self._start = jax.jit(self._start_episode)
-        self._layout = host_layout(self.functional)
-        self._step = jax.jit(self._packed_step)
+        functional = self.functional
+        self._start, self._step = _compiled_calls(
+            functional.reset, functional.reset_occupant, functional.step_env, functional.reset_info
+        )
+        self._layout = host_layout(functional)
         self._key: jax.Array | None = None
         self._state: EnvState | None = None
-
-    def _packed_step(self, key, state, action, params):
-        """``(key, state, packed outcome)`` of one step (``bayes_home.envs.host``)."""
-        key, key_step = jax.random.split(key)
-        observation, state, reward, terminated, truncated, info = self.functional.step_env(
-            key_step, state, action, params
-        )
-        return key, state, pack(observation, reward, terminated, truncated, info)
-
-    def _start_episode(self, key, params, occupant=None):
-        """``(key, observation, state, info)`` of a new episode, with ``occupant`` (an index)
-        home, or one drawn uniformly when None."""
-        key, key_reset = jax.random.split(key)
-        if occupant is None:
-            observation, state = self.functional.reset(key_reset, params)
-        else:
-            observation, state = self.functional.reset_occupant(key_reset, params, occupant)
-        return key, observation, state, self.functional.reset_info(state)
 
     def _occupant_index(self, occupant) -> int:
         if isinstance(occupant, str) and occupant in self.occupant_names:

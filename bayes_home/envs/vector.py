@@ -11,6 +11,7 @@ behaves exactly as a ``SmartHomeEnv`` reset with that seed (and without one afte
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
@@ -24,7 +25,6 @@ from gymnasium.vector.utils import batch_space
 from bayes_home.envs.functional import (
     RESET_INFO_NAMES,
     EnvState,
-    FunctionalEnv,
     make_functional_env,
 )
 from bayes_home.envs.gym_env import key_from_generator
@@ -56,13 +56,14 @@ class VectorStep(NamedTuple):
     final: tuple  # the (observation, info) of the step itself, before any reset (SAME_STEP)
 
 
-def _make_step(env: FunctionalEnv, mode: AutoresetMode):
-    """One home's step with autoreset ``mode``: ``(key, state, needs_reset, action, params) ->
+def _make_step(reset_env, step_env, reset_info_of, mode: AutoresetMode):
+    """One home's step with autoreset ``mode`` from the functional environment's ``reset``,
+    ``step_env`` and ``reset_info``: ``(key, state, needs_reset, action, params) ->
     VectorStep``."""
 
     def step(key, state, needs_reset, action, params):
         key, key_step = jax.random.split(key)
-        observation, stepped, reward, terminated, truncated, info = env.step_env(
+        observation, stepped, reward, terminated, truncated, info = step_env(
             key_step, state, action, params
         )
         if mode == AutoresetMode.NEXT_STEP:  # a home that ended last step resets instead
@@ -72,8 +73,8 @@ def _make_step(env: FunctionalEnv, mode: AutoresetMode):
             reset = terminated | truncated
             key_after, key_reset = jax.random.split(key)
             key = jnp.where(reset, key_after, key)
-        reset_observation, reset_state = env.reset(key_reset, params)
-        reset_info = env.reset_info(reset_state)
+        reset_observation, reset_state = reset_env(key_reset, params)
+        reset_info = reset_info_of(reset_state)
         final = (observation, info)
         info = {
             name: jnp.where(reset, reset_info.get(name, 0), value) for name, value in info.items()
@@ -89,6 +90,36 @@ def _make_step(env: FunctionalEnv, mode: AutoresetMode):
         )
 
     return step
+
+
+@functools.cache
+def _compiled_calls(reset, step_env, reset_info, mode: AutoresetMode):
+    """The jitted ``reset_all(keys, params) -> (keys, states, observations, infos)`` and
+    ``step_all(keys, states, needs_reset, actions, params) -> (keys, states, needs_reset, rows)``
+    of an environment's functions and autoreset mode: one pair per configuration
+    (``make_functional_env`` gives the same functions), so another vector environment of it
+    compiles nothing."""
+
+    def reset_all(keys, params):
+        def reset_one(key):
+            key, key_reset = jax.random.split(key)
+            observation, state = reset(key_reset, params)
+            return key, state, observation, reset_info(state)
+
+        return jax.vmap(reset_one)(keys)
+
+    step_each = jax.vmap(_make_step(reset, step_env, reset_info, mode), (0, 0, 0, 0, None))
+
+    def step_all(keys, states, needs_reset, actions, params):
+        """(keys, states, needs_reset, rows): per home the packed step, the packed final step
+        (``bayes_home.envs.host``) and whether it was reset, fetched in one transfer."""
+        out = step_each(keys, states, needs_reset, actions, params)
+        final = pack(*out.final[:1], out.reward, out.terminated, out.truncated, out.final[1])
+        now = pack(out.observation, out.reward, out.terminated, out.truncated, out.info)
+        rows = jnp.concatenate([now, final, out.reset[:, None].astype(jnp.float32)], -1)
+        return out.key, out.state, out.needs_reset, rows
+
+    return jax.jit(reset_all), jax.jit(step_all)
 
 
 class SmartHomeVectorEnv(gymnasium.vector.VectorEnv):
@@ -126,30 +157,11 @@ class SmartHomeVectorEnv(gymnasium.vector.VectorEnv):
         self.single_observation_space = self.functional.observation_space()
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        env = self.functional
-
-        def reset_all(keys, params):
-            def reset_one(key):
-                key, key_reset = jax.random.split(key)
-                observation, state = env.reset(key_reset, params)
-                return key, state, observation, env.reset_info(state)
-
-            return jax.vmap(reset_one)(keys)
-
-        self._reset_all = jax.jit(reset_all)
-        self._layout = host_layout(env)
-        step_each = jax.vmap(_make_step(env, self.autoreset_mode), (0, 0, 0, 0, None))
-
-        def step_all(keys, states, needs_reset, actions, params):
-            """(keys, states, needs_reset, rows): per home the packed step, the packed final
-            step (``bayes_home.envs.host``) and whether it was reset, fetched in one transfer."""
-            out = step_each(keys, states, needs_reset, actions, params)
-            final = pack(*out.final[:1], out.reward, out.terminated, out.truncated, out.final[1])
-            now = pack(out.observation, out.reward, out.terminated, out.truncated, out.info)
-            rows = jnp.concatenate([now, final, out.reset[:, None].astype(jnp.float32)], -1)
-            return out.key, out.state, out.needs_reset, rows
-
-        self._step_all = jax.jit(step_all)
+        functional = self.functional
+        self._reset_all, self._step_all = _compiled_calls(
+            functional.reset, functional.step_env, functional.reset_info, self.autoreset_mode
+        )
+        self._layout = host_layout(functional)
         self._keys = self._states = self._needs_reset = None
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None):

@@ -307,6 +307,26 @@ def test_make_vec_builds_the_jax_vector_env(small_trained):
     assert info["occupant"].shape == (4,) and info["_occupant"].all()
 
 
+@pytest.mark.parametrize("kind", ["single", "vector"])
+def test_another_environment_of_a_configuration_compiles_nothing(small_trained, caplog, kind):
+    """Environments of one configuration share their compiled reset and step (``gymnasium.make``
+    in a loop, or one environment per worker, compiles once); the occupants are parameters."""
+
+    def use(env):
+        env.reset(seed=0)
+        env.step(env.action_space.sample())
+
+    build = {"single": SmartHomeEnv, "vector": lambda **k: SmartHomeVectorEnv(3, **k)}[kind]
+    use(build(trained=small_trained))
+    again = build(trained=small_trained, reward="imitation")
+    with jax.log_compiles(), caplog.at_level("WARNING"):
+        use(again)
+    assert not [r for r in caplog.records if "Compiling" in r.getMessage()]
+    with jax.log_compiles(), caplog.at_level("WARNING"):  # the check sees a compile
+        jax.jit(lambda x: x * 3 + kind.count("e"))(jnp.float32(2))
+    assert [r for r in caplog.records if "Compiling" in r.getMessage()]
+
+
 def test_a_vector_reset_takes_one_seed_per_home(small_trained):
     ours = SmartHomeVectorEnv(2, trained=small_trained)
     single = SmartHomeEnv(trained=small_trained)

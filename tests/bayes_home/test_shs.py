@@ -325,8 +325,8 @@ run_jit = jax.jit(run_protocol, static_argnums=(0, 3, 4, 5))
 @pytest.mark.parametrize("shadow_training", [True, False])
 @pytest.mark.parametrize("learns_at_test", [False, True])
 def test_protocol_phases_occupants_epsilon_and_learning(params, learns_at_test, shadow_training):
-    """Trained applied, training and test episodes run as one scan (their phase, ε and learning
-    then traced values): each episode sees what it sees with a scan per phase."""
+    """Training and test episodes run as one scan (phase, ε, mode and learning are data of each
+    episode): every episode sees its own phase's, trained in shadow mode or applied."""
 
     def exploration(index, episodes):
         return index / episodes  # ε of training episode x: x / E, to see it arrive
