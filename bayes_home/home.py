@@ -72,6 +72,7 @@ __all__ = [
     "home_params",
     "make_home",
     "pressable_buttons",
+    "where_flag",
 ]
 
 # Occupant primitives (index = code); TH primitives have the SHS's codes shifted by 2.
@@ -145,7 +146,8 @@ class Home(NamedTuple):
     # (key, state, shs_action, params, epsilon=0.0, shs_applied=None)
     #   -> (obs, state, shs_reward, done, record)
     step: Callable[..., tuple[Observation, HomeState, jax.Array, jax.Array, StepRecord]]
-    # (key, state, shs_action, params, epsilon, alpha, learning) -> (state, tables, record, exp.)
+    # (key, state, shs_action, params, epsilon, alpha, learning, shs_applied=None)
+    #   -> (state, tables, record, experience)
     transition: Callable[..., tuple[HomeState, OccupantTables, StepRecord, Experience]]
     learn: Callable[..., OccupantTables]  # (tables, experience, pmv, alpha) -> tables
 
@@ -195,6 +197,14 @@ def home_params(
             else tables
         ),
     )
+
+
+def where_flag(flag, on, off):
+    """``on`` where ``flag`` holds, else ``off``. A Python bool picks one of them (nothing goes
+    into the program); a traced flag selects between them, so one program serves both values."""
+    if isinstance(flag, bool):
+        return on if flag else off
+    return jnp.where(flag, on, off)
 
 
 def _move(temperature_index, humidity_index, th_action, n_temperatures, n_humidities):
@@ -306,12 +316,10 @@ def _transition(home: HomeConfig, training: TrainingConfig, key, state: HomeStat
     # 1. The SHS acts first (unless it is in shadow mode).
     t_index, h_index = state.temperature_index, state.humidity_index
     applied = home.shs_applied if shs_applied is None else shs_applied
-    if not isinstance(applied, bool):  # traced: ``none`` moves nothing
+    if applied is not False:  # where a traced flag is false, ``none`` moves nothing
         t_index, h_index = _move(
-            t_index, h_index, jnp.where(applied, shs_action, SHS_NONE), n_t, n_h
+            t_index, h_index, where_flag(applied, shs_action, SHS_NONE), n_t, n_h
         )
-    elif applied:
-        t_index, h_index = _move(t_index, h_index, shs_action, n_t, n_h)
     # 2. The occupant: activity level, then (if it sets TH) the option, one primitive.
     k = state.activity
     t = state.progress[k]

@@ -29,7 +29,6 @@ pressing it for them pay: :func:`press_threshold`), the older gates :func:`belie
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from collections.abc import Callable
@@ -47,6 +46,7 @@ from bayes_home.home import (
     Observation,
     StepRecord,
     make_home,
+    where_flag,
 )
 
 __all__ = [
@@ -318,8 +318,7 @@ def play_episode(shs: Shs, home: HomeConfig, applied):
     """``play(key, state, home_params, occupant, epsilon) -> (episode, steps, traces)``: one
     episode with the SHS acting; ``applied`` (a Python bool, or traced: one program for both
     modes) says whether its actions change TH."""
-    static = isinstance(applied, bool)
-    env = make_home(dataclasses.replace(home, shs_applied=applied) if static else home)
+    env = make_home(home)  # ``applied`` goes to each step, overriding home.shs_applied
 
     def play(key, state, home_params: HomeParams, occupant, epsilon):
         key_reset, key_steps = jax.random.split(key)
@@ -330,15 +329,11 @@ def play_episode(shs: Shs, home: HomeConfig, applied):
             key_act, key_env = jax.random.split(key_step)
             seen = HomeView(observation, home_state, home_params) if shs.sees_home else observation
             episode, proposal = shs.act(key_act, state, episode, seen, epsilon)
-            action = proposal.action
-            # ahead of the occupant only when sure, and not after being overruled
-            gated = jnp.where(proposal.sure & ~overridden, action, SHS_NONE)
-            if not static:
-                action = jnp.where(applied, gated, action)
-            elif applied:
-                action = gated
+            # applied: ahead of the occupant only when sure, and not after being overruled
+            gated = jnp.where(proposal.sure & ~overridden, proposal.action, SHS_NONE)
+            action = where_flag(applied, gated, proposal.action)
             next_observation, home_state, shs_reward, done, record = env.step(
-                key_env, home_state, action, home_params, shs_applied=None if static else applied
+                key_env, home_state, action, home_params, shs_applied=applied
             )
             overridden = yields(overridden, action, record.occupant_action, shs.yield_on_override)
             lived = Step(observation, action, shs_reward, next_observation, done, record)
@@ -354,19 +349,19 @@ def play_episode(shs: Shs, home: HomeConfig, applied):
     return play
 
 
-def run_episode(shs: Shs, home: HomeConfig, applied: bool, learning, phase):
+def run_episode(shs: Shs, home: HomeConfig, applied, learning, phase):
     """``run(key, state, home_params, occupant, epsilon) -> (state, log)``: one episode of the
     protocol, played (``applied`` or in shadow mode) and ended (``learning`` or not); ``phase``
-    (0 training, 1 test) goes into the log. ``learning`` and ``phase`` are a Python bool and int,
-    or traced values (one program then serves both phases: ``learning`` picks, with
+    (0 training, 1 test) goes into the log. ``applied``, ``learning`` and ``phase`` are Python
+    values, or traced ones (one program then serves both phases: ``learning`` picks, with
     ``lax.cond``, which of ``end_episode``'s two forms runs; the SHS still gets a Python bool)."""
     play = play_episode(shs, home, applied)
+    static = isinstance(learning, bool)
 
     def end(learns: bool, key_learn, state, episode, played):
         return shs.end_episode(key_learn if learns else None, state, episode, played, learns)
 
     def run(key, state, home_params: HomeParams, occupant, epsilon):
-        static = isinstance(learning, bool)
         key_learn = None
         if shs.random_learning and static and learning:
             key, key_learn = jax.random.split(key)

@@ -109,6 +109,8 @@ def _reset_info(home: HomeConfig, state: EnvState) -> dict[str, jax.Array]:
 
 
 class _EnvFunctions(NamedTuple):
+    """``FunctionalEnv``'s functions, built once per configuration (``_env_functions``)."""
+
     reset: Callable[..., tuple[jax.Array, EnvState]]
     reset_occupant: Callable[..., tuple[jax.Array, EnvState]]
     step: Callable[..., tuple]

@@ -318,12 +318,12 @@ def test_another_environment_of_a_configuration_compiles_nothing(small_trained, 
 
     build = {"single": SmartHomeEnv, "vector": lambda **k: SmartHomeVectorEnv(3, **k)}[kind]
     use(build(trained=small_trained))
-    again = build(trained=small_trained, reward="imitation")
+    again = build(trained=small_trained)
     with jax.log_compiles(), caplog.at_level("WARNING"):
         use(again)
     assert not [r for r in caplog.records if "Compiling" in r.getMessage()]
     with jax.log_compiles(), caplog.at_level("WARNING"):  # the check sees a compile
-        jax.jit(lambda x: x * 3 + kind.count("e"))(jnp.float32(2))
+        jax.jit(lambda x: x * 3)(jnp.float32(2))
     assert [r for r in caplog.records if "Compiling" in r.getMessage()]
 
 

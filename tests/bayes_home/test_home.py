@@ -52,18 +52,19 @@ def forced_tables(choices=None, th_action=INC_T, home=HOME, levels=LEVELS) -> Oc
 
 @functools.cache
 def episode_runner(home: HomeConfig):
-    """jit(run(key, params, occupant, shs_actions, epsilon, clothing)) -> (first state, per-step
-    outputs); ``clothing`` None draws the clothing level at reset."""
+    """jit(run(key, params, occupant, shs_actions, epsilon, clothing, shs_applied)) -> (first
+    state, per-step outputs); ``clothing`` None draws the clothing level at reset;
+    ``shs_applied`` (None: the home's) goes to every step."""
     env = make_home(home, TRAINING)
 
-    def run(key, params, occupant, shs_actions, epsilon, clothing=None):
+    def run(key, params, occupant, shs_actions, epsilon, clothing=None, shs_applied=None):
         key_reset, key_steps = jax.random.split(key)
         _, state = env.reset(key_reset, params, occupant, epsilon, clothing=clothing)
 
         def one_step(state, inputs):
             key_step, shs_action = inputs
             obs, new_state, shs_reward, done, record = env.step(
-                key_step, state, shs_action, params, epsilon
+                key_step, state, shs_action, params, epsilon, shs_applied
             )
             return new_state, (record, done, new_state, obs, shs_reward)
 
@@ -74,12 +75,13 @@ def episode_runner(home: HomeConfig):
     return jax.jit(run)
 
 
-def run_episode(tables, occupant_spec=UNFUSSY, home=HOME, shs_actions=None, seed=0, clothing=None):
+def run_episode(tables, occupant_spec=UNFUSSY, home=HOME, shs_actions=None, seed=0, clothing=None,
+                shs_applied=None):  # fmt: skip
     params = home_params((occupant_spec,), home, tables)
     shs = jnp.full(N_STEPS, SHS_NONE, jnp.int32) if shs_actions is None else shs_actions
     clothing = None if clothing is None else jnp.int32(clothing)
     first, (record, done, states, obs, shs_reward) = episode_runner(home)(
-        jax.random.key(seed), params, 0, jnp.asarray(shs, jnp.int32), 0.0, clothing
+        jax.random.key(seed), params, 0, jnp.asarray(shs, jnp.int32), 0.0, clothing, shs_applied
     )
     to_numpy = functools.partial(jax.tree.map, np.asarray)
     return to_numpy(first), to_numpy(record), np.asarray(done), to_numpy(states), to_numpy(obs)
@@ -261,26 +263,11 @@ def test_shs_acts_before_the_occupant_only_when_applied(home):
 def test_a_traced_shs_applied_gives_each_modes_step():
     """One program for both modes (the SHS protocol's training and test episodes): ``step`` with
     ``shs_applied`` traced gives, bit for bit, the records of the applied and the shadow home."""
-    env = make_home(SHADOW_HOME, TRAINING)  # the override, not the config, decides
     shs = jnp.array([INC_T, INC_T, DEC_H] + [SHS_NONE] * (N_STEPS - 3), jnp.int32)
-    params = home_params((UNFUSSY,), HOME, forced_tables())
-
-    @jax.jit
-    def run(applied, key, params, occupant, epsilon):  # all traced, as run_episode has them
-        key_reset, key_steps = jax.random.split(key)
-        _, state = env.reset(key_reset, params, occupant, epsilon)
-
-        def one_step(state, inputs):
-            key_step, shs_action = inputs
-            _, state, _, _, record = env.step(key_step, state, shs_action, params, epsilon, applied)
-            return state, record
-
-        return jax.lax.scan(one_step, state, (jax.random.split(key_steps, N_STEPS), shs))[1]
-
     for home in (HOME, SHADOW_HOME):
         expected = run_episode(forced_tables(), home=home, shs_actions=shs)[1]
-        got = run(jnp.bool_(home.shs_applied), jax.random.key(0), params, 0, 0.0)
-        got = jax.tree.map(np.asarray, got)
+        flag = jnp.bool_(home.shs_applied)  # on the shadow home: the flag, not the config, decides
+        got = run_episode(forced_tables(), home=SHADOW_HOME, shs_actions=shs, shs_applied=flag)[1]
         for name, want in expected._asdict().items():
             np.testing.assert_array_equal(getattr(got, name), want, err_msg=name)
 
