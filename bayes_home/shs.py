@@ -73,6 +73,7 @@ __all__ = [
     "press_probabilities",
     "press_share_met",
     "press_threshold",
+    "pressed_button",
     "run_episode",
     "run_protocol",
     "undoes_shs_action",
@@ -248,11 +249,19 @@ def yields(overridden, action, occupant_action, yield_on_override: bool) -> jax.
     return overridden | (undoes_shs_action(action, occupant_action) & yield_on_override)
 
 
+def pressed_button(occupant_action) -> jax.Array:
+    """The occupant's primitive (``OCCUPANT_ACTIONS`` index) as an SHS action: the TH button it
+    pressed, ``none`` when it set no TH (continue, leave). The SHS's reward is 0 where its
+    action equals this, else −1 (SPEC §4)."""
+    occupant_action = jnp.asarray(occupant_action)
+    return jnp.where(occupant_action >= 2, occupant_action - 2, SHS_NONE).astype(jnp.int32)
+
+
 def episode_presses(record: StepRecord, shape) -> jax.Array:
     """What the occupant pressed (as an SHS action; ``none`` when not setting TH) at each
     (activity, T, H) where it acted, counted over an episode's records (S,) into ``shape``
     (3, nT, nH, 5)."""
-    pressed = jnp.where(record.occupant_action >= 2, record.occupant_action - 2, SHS_NONE)
+    pressed = pressed_button(record.occupant_action)
     here = (record.activity, record.temperature_index, record.humidity_index, pressed)
     return jnp.zeros(shape).at[here].add(record.active)
 

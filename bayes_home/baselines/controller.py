@@ -8,10 +8,12 @@ step features, with a target network synced every C updates (``bayes_home.baseli
   action of its Q-values at t. The network steps through the episode with a cache (the LSTM's
   state, the Transformer's attention keys and values), the same Q-values as reading the whole
   prefix.
-- **Learning** (training episodes only). Each episode is stored in a replay memory; at its end
-  the online network takes ``updates_per_episode`` Adam steps, each on the episode just played plus
-  ``batch_episodes − 1`` episodes drawn from the memory (the paper fits on the episode's memory;
-  [choice] replaying earlier episodes keeps the other occupants from being forgotten).
+- **Learning** (training episodes only). Each episode is stored in a replay memory (trained
+  applied, a step whose proposal was held back keeps the proposal and its unapplied score:
+  ``replayed_actions``); at its end the online network takes ``updates_per_episode`` Adam
+  steps, each on the episode just played plus ``batch_episodes − 1`` episodes drawn from the
+  memory (the paper fits on the episode's memory; [choice] replaying earlier episodes keeps the
+  other occupants from being forgotten).
 - **Identification.** The network embeds an episode's valid steps (the occupant ``continue``s or
   ``leave``s, so the TH is what it settled on; the SHS's action feature set to ``none``): the
   LSTM's hidden state, the Transformer's encoder output, after each of them. The pool keeps,
@@ -72,6 +74,7 @@ from bayes_home.shs import (
     gain_expected,
     press_share_met,
     press_threshold,
+    pressed_button,
     run_protocol,
 )
 from inference.novelty import EMBEDDING_SAMPLES, KS_ALPHA_LSTM, KS_ALPHA_TRANSFORMER, ks_rule
@@ -91,6 +94,7 @@ __all__ = [
     "identify_episode",
     "margin_bin",
     "make_neural_shs",
+    "replayed_actions",
     "run_neural_shs",
     "settled_features",
     "store_episode",
@@ -143,6 +147,12 @@ class NeuralShsConfig:
     calibration_memory: float = 50.0
     yield_on_override: bool = True  # [choice] as the POSHS: stop acting once the occupant undoes
     test_epsilon: float = 0.0  # [choice] as the POSHS: the test measures the greedy SHS
+    # [choice] Trained applied, what the replay memory keeps of a step whose proposal the acting
+    # rule held back: True = the proposal and the reward it scores unapplied, as in shadow mode
+    # (0 if the occupant pressed that button, else −1); False = the ``none`` taken and its
+    # reward, so Q of the proposals learns only from exploration and applied moves (the
+    # Transformer's margins then stopped predicting presses: README, "Smart homes that act").
+    learn_held_back: bool = True
 
     def __post_init__(self) -> None:
         def fail(name, allowed):
@@ -337,10 +347,23 @@ def _calibration_counts(proposal, margin, steps: Step) -> jax.Array:
         record.humidity_index != steps.observation.humidity_index
     )
     proposed = record.active & (proposal != SHS_NONE) & ~moved
-    matched = proposed & (record.occupant_action == proposal + 2)
+    matched = proposed & (pressed_button(record.occupant_action) == proposal)
     bins = margin_bin(margin)
     counts = jnp.zeros((MARGIN_BINS, 2))
     return counts.at[bins, 0].add(matched).at[bins, 1].add(proposed)
+
+
+def replayed_actions(steps: Step, proposal, learn_held_back: bool) -> tuple[jax.Array, jax.Array]:
+    """The actions (S,) int32 and SHS rewards (S,) the replay memory keeps of an episode's steps:
+    those taken, except, with ``learn_held_back``, where a proposal (S,) other than ``none`` was
+    held back (``none`` taken on a real step): there the proposal and the reward it scores
+    unapplied (SPEC §4: 0 if it is the button the occupant pressed, else −1)."""
+    if not learn_held_back:
+        return steps.action, steps.shs_reward
+    record = steps.record
+    held = record.active & (proposal != SHS_NONE) & (steps.action == SHS_NONE)
+    unapplied = jnp.where(pressed_button(record.occupant_action) == proposal, 0.0, -1.0)
+    return jnp.where(held, proposal, steps.action), jnp.where(held, unapplied, steps.shs_reward)
 
 
 def _act(config: NeuralShsConfig, home: HomeConfig, key, state: NeuralState,
@@ -412,7 +435,8 @@ def _end_episode(config: NeuralShsConfig, home: HomeConfig, key, state: NeuralSt
         )
         pool, entry = store_episode(state.pool, decision, settled, valid)
         ends = record.active & ~jnp.roll(record.active, -1).at[-1].set(False)
-        batch = Batch(features, steps.action, steps.shs_reward, record.active, ends)
+        actions, rewards = replayed_actions(steps, proposal, config.learn_held_back)
+        batch = Batch(features, actions, rewards, record.active, ends)
         known = state._replace(pool=pool, presses=presses, calibration=calibration)
         state, losses = _learn(config, key, known, batch)
         loss = losses.mean()

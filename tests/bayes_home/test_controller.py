@@ -24,13 +24,20 @@ from bayes_home.baselines.controller import (
     identify_episode,
     make_neural_shs,
     margin_bin,
+    replayed_actions,
     run_neural_shs,
     settled_features,
     store_episode,
 )
 from bayes_home.config import HomeConfig
 from bayes_home.home import OCCUPANT_ACTIONS, SHS_ACTIONS, SHS_NONE
-from bayes_home.shs import episode_totals, plan_protocol, play_episode, undoes_shs_action
+from bayes_home.shs import (
+    PlayedEpisode,
+    episode_totals,
+    plan_protocol,
+    play_episode,
+    undoes_shs_action,
+)
 from inference.novelty import NoveltyDecision
 
 HOME = HomeConfig(max_steps=40)  # short timer: fast episodes, still a few TH settings each
@@ -468,6 +475,50 @@ def test_applied_shs_needs_evidence_of_the_press_where_it_acts(params):
     # Every button pressed equally often everywhere: no share reaches 0.55 either.
     steps, _ = applied_player(config, network, no_presses() + 1.0)(keys, params, occupants, 0.0)
     assert (np.asarray(steps.action) == SHS_NONE).all()
+
+
+def test_trained_applied_the_memory_keeps_held_back_proposals_scored_unapplied(params):
+    """Trained applied with every move held back (no recorded press passes the press-share rule),
+    the SHS takes ``none`` at every step; the replay memory keeps each real step's proposal
+    instead, scored as in shadow mode: 0 where the occupant pressed that button (or set no TH,
+    for a proposed ``none``), else −1, recomputed here from the actions' names. With
+    ``learn_held_back`` False it keeps what was taken."""
+    config = NeuralShsConfig(
+        network="transformer", acting="gates", action_margin=GATE_MARGIN, press_share=0.55,
+        shadow_training=False, batch_episodes=1, updates_per_episode=1,
+    )  # fmt: skip
+    shs, play = _applied_play(config)
+    state = shs.init(jax.random.key(5))
+    occupants = jnp.arange(GATE_KEYS) % N_OCCUPANTS
+    keys = jax.random.split(jax.random.key(SEED + 4), GATE_KEYS)
+    episodes, steps, traces = play(keys, state, params, occupants, 1.0)  # random proposals
+    record = jax.tree.map(np.asarray, steps.record)
+    proposal = np.asarray(traces[1])
+    assert (np.asarray(steps.action) == SHS_NONE).all()
+    pressed = np.array([[OCCUPANT_ACTIONS[a] for a in row] for row in record.occupant_action])
+    proposed = np.array([[SHS_ACTIONS[a] for a in row] for row in proposal])
+    unset = np.isin(pressed, ("continue", "leave"))
+    matched = (pressed == proposed) | ((proposed == "none") & unset)
+    real = record.active
+    buttons = real & (proposed != "none")
+    assert (buttons & matched).any() and (buttons & ~matched).any()
+
+    actions, rewards = jax.vmap(lambda s, p: replayed_actions(s, p, True))(steps, traces[1])
+    np.testing.assert_array_equal(np.asarray(actions), np.where(real, proposal, SHS_NONE))
+    np.testing.assert_array_equal(np.asarray(rewards), np.where(real & ~matched, -1.0, 0.0))
+    taken = jax.vmap(lambda s, p: replayed_actions(s, p, False))(steps, traces[1])
+    for kept, lived in zip(taken, (steps.action, steps.shs_reward), strict=True):
+        np.testing.assert_array_equal(np.asarray(kept), np.asarray(lived))
+
+    # what a training episode's end stores in the memory, for the first episode
+    first = jax.tree.map(lambda leaf: leaf[0], (episodes, steps, traces))
+    played = PlayedEpisode(jnp.int32(0), occupants[0], first[1], first[2])
+    end = jax.jit(
+        lambda key, state, episode, played: shs.end_episode(key, state, episode, played, True)
+    )
+    after, _ = end(jax.random.key(SEED), state, first[0], played)
+    np.testing.assert_array_equal(np.asarray(after.memory.actions[0]), np.asarray(actions[0]))
+    np.testing.assert_array_equal(np.asarray(after.memory.rewards[0]), np.asarray(rewards[0]))
 
 
 def test_margin_bins_and_calibrated_probability_by_hand():
