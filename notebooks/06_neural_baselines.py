@@ -339,6 +339,10 @@ print(
 # trained with its actions applied carries out a proposal only when its calibrated chance that the
 # occupant would press that button is above 1/2 (section 2). At the start it has no such evidence,
 # so its random proposals are held back and it does nothing; at most steps `none` is right anyway.
+# It still learns from them: the replay memory keeps a held-back proposal with the reward it
+# would have scored unapplied (0 if the occupant pressed that button, else −1), as in shadow
+# mode, so its Q-values learn which buttons the occupant presses where
+# (`NeuralShsConfig.learn_held_back`; without it they learn only from the rare moves it makes).
 # While it does nothing, an episode's reward is minus the occupant's TH-setting steps that day,
 # which is why the dots fall on a few whole numbers. The reward rises towards 0 only as the SHS
 # learns to press ahead of the occupant (a press it anticipates scores 0), and after a few training
@@ -742,9 +746,8 @@ plt.show()
 #
 # The README's "Experiments B and C results" lists what they measured with the paper-sized
 # networks: with two occupants the LSTM's test accuracy was 0.57 (the POSHS's 1.00 in Experiment
-# A), falling to 0.15 with five. The LSTM gained the occupant about half to two thirds of what an
-# SHS that knows who is home gains, the POSHS 80–90 %, and the Transformer's gain could not be told
-# from zero with two to four occupants.
+# A), falling to 0.26 with five. The LSTM gained the occupant 60–66 % of what an SHS that knows
+# who is home gains, the Transformer 79–84 % and the POSHS 80–90 %.
 
 # %% [markdown]
 # ## Exercises

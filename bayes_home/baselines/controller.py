@@ -151,7 +151,7 @@ class NeuralShsConfig:
     # rule held back: True = the proposal and the reward it scores unapplied, as in shadow mode
     # (0 if the occupant pressed that button, else −1); False = the ``none`` taken and its
     # reward, so Q of the proposals learns only from exploration and applied moves (the
-    # Transformer's margins then stopped predicting presses: README, "Smart homes that act").
+    # Transformer's margins then stopped predicting presses: README, "Experiments B and C").
     learn_held_back: bool = True
 
     def __post_init__(self) -> None:
