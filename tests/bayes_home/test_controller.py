@@ -461,12 +461,16 @@ def test_applied_shs_yields_once_the_occupant_undoes_a_move(params):
         assert (actions[episode][after & active[episode]] == SHS_NONE).all(), episode
 
 
+# The gate tests' Transformer whose press-share rule lets no move through without recorded presses
+NO_EVIDENCE = NeuralShsConfig(
+    network="transformer", acting="gates", action_margin=GATE_MARGIN, press_share=0.55
+)
+
+
 def test_applied_shs_needs_evidence_of_the_press_where_it_acts(params):
     # The margin test's setting, where the Q-margin alone lets moves through: without any
     # recorded press at a state, the press-share rule lets none through.
-    config = NeuralShsConfig(
-        network="transformer", acting="gates", action_margin=GATE_MARGIN, press_share=0.55
-    )
+    config = NO_EVIDENCE
     network = build_network(config, jax.random.key(5))
     occupants = jnp.arange(GATE_KEYS) % N_OCCUPANTS
     keys = jax.random.split(jax.random.key(SEED + 2), GATE_KEYS)
@@ -483,11 +487,7 @@ def test_trained_applied_the_memory_keeps_held_back_proposals_scored_unapplied(p
     instead, scored as in shadow mode: 0 where the occupant pressed that button (or set no TH,
     for a proposed ``none``), else −1, recomputed here from the actions' names. With
     ``learn_held_back`` False it keeps what was taken."""
-    config = NeuralShsConfig(
-        network="transformer", acting="gates", action_margin=GATE_MARGIN, press_share=0.55,
-        shadow_training=False, batch_episodes=1, updates_per_episode=1,
-    )  # fmt: skip
-    shs, play = _applied_play(config)
+    shs, play = _applied_play(NO_EVIDENCE)  # the episodes played applied, as trained applied
     state = shs.init(jax.random.key(5))
     occupants = jnp.arange(GATE_KEYS) % N_OCCUPANTS
     keys = jax.random.split(jax.random.key(SEED + 4), GATE_KEYS)
