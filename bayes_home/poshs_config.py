@@ -6,7 +6,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-from bayes_home.config import HomeConfig, reject
+from bayes_home.config import HomeConfig, check_types, reject
 from bayes_home.shs import PRESS_SAVING, WRONG_MOVE_COST, check_acting, press_threshold
 from inference.filter import FilterConfig
 from inference.novelty import TAU_TWO_OCCUPANTS
@@ -83,6 +83,7 @@ class PoshsConfig:
         def fail(name, allowed):
             reject("poshs", name, getattr(self, name), allowed)
 
+        check_types("poshs", self)
         if not (isinstance(self.capacity, int) and self.capacity >= 1):
             fail("capacity", "a whole number of pool slots ≥ 1")
         if self.representation not in REPRESENTATIONS:

@@ -57,7 +57,7 @@ from bayes_home.baselines.networks import (
     TransformerQNetwork,
     encode_step,
 )
-from bayes_home.config import N_ACTIVITIES, HomeConfig, reject
+from bayes_home.config import N_ACTIVITIES, HomeConfig, check_types, reject
 from bayes_home.home import SHS_NONE, HomeParams, Observation
 from bayes_home.shs import (
     PRESS_SAVING,
@@ -158,6 +158,7 @@ class NeuralShsConfig:
         def fail(name, allowed):
             reject("neural", name, getattr(self, name), allowed)
 
+        check_types("neural", self)
         if self.network not in NETWORKS:
             fail("network", f"one of {sorted(NETWORKS)}")
         if self.embedding_samples not in EMBEDDING_SAMPLES:

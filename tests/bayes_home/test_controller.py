@@ -197,6 +197,9 @@ def test_lstm_step_embeddings_repeat_over_masked_steps(networks, rng):
         ("press_saving", -1.0),
         ("wrong_move_cost", float("inf")),
         ("calibration_memory", 0.5),
+        ("learn_held_back", "yes"),  # a flag is true or false, not a truthy string
+        ("shadow_training", 1),
+        ("batch_episodes", "8"),
     ],
 )
 def test_config_errors_name_the_field_and_value(name, value):

@@ -256,6 +256,9 @@ def test_init_pool_is_empty(representation, n_activities):
         ("press_saving", 0.0),
         ("wrong_move_cost", float("nan")),
         ("press_prior", -1.0),
+        ("shadow_training", "no"),  # a flag is true or false, not a truthy string
+        ("tau", "0.13"),
+        ("learn_at_test", 0),
     ],
 )
 def test_config_errors_name_the_field_and_value(name, value):
