@@ -745,8 +745,8 @@ plt.show()
 # ```
 #
 # The README's "Experiments B and C results" lists what they measured with the paper-sized
-# networks: with two occupants the LSTM's test accuracy was 0.57 (the POSHS's 1.00 in Experiment
-# A), falling to 0.26 with five. The LSTM gained the occupant 60–66 % of what an SHS that knows
+# networks: with two occupants the LSTM's test accuracy was 0.92 (the POSHS's 1.00 in Experiment
+# A), falling to 0.54 with five. The LSTM gained the occupant 60–66 % of what an SHS that knows
 # who is home gains, the Transformer 79–84 % and the POSHS 80–90 %.
 
 # %% [markdown]
