@@ -70,8 +70,10 @@ __all__ = [
     "StepRecord",
     "greedy_press",
     "home_params",
+    "imitation_reward",
     "make_home",
     "pressable_buttons",
+    "pressed_button",
     "where_flag",
 ]
 
@@ -84,6 +86,19 @@ SHS_NONE = 4
 # backend, after which its distributed runtime (reproduce --coordinator) can no longer start.
 _TEMPERATURE_MOVE = np.array([1, -1, 0, 0, 0], dtype=np.int32)
 _HUMIDITY_MOVE = np.array([0, 0, 1, -1, 0], dtype=np.int32)
+
+
+def pressed_button(occupant_action) -> jax.Array:
+    """The occupant's primitive (``OCCUPANT_ACTIONS`` index) as an SHS action: the TH button it
+    pressed, ``none`` when it set no TH (continue, leave)."""
+    occupant_action = jnp.asarray(occupant_action)
+    return jnp.where(occupant_action >= 2, occupant_action - 2, SHS_NONE).astype(jnp.int32)
+
+
+def imitation_reward(shs_action, pressed) -> jax.Array:
+    """The SHS's reward (SPEC §4): 0 where its action is what the occupant pressed (an SHS
+    action, ``none`` when it set no TH), else −1."""
+    return jnp.where(shs_action == pressed, 0.0, -1.0)
 
 
 class HomeParams(NamedTuple):
@@ -400,7 +415,7 @@ def _record(home: HomeConfig, state: HomeState, e: Experience, shs_action, primi
         shs_action=shs_action,
         valid=~setting & ~state.done,
         reward=jnp.where(state.done, 0.0, e.reward),
-        shs_reward=jnp.where((shs_action == target_shs) | state.done, 0.0, -1.0),
+        shs_reward=jnp.where(state.done, 0.0, imitation_reward(shs_action, target_shs)),
     )
 
 

@@ -46,6 +46,7 @@ from bayes_home.home import (
     Observation,
     StepRecord,
     make_home,
+    pressed_button,
     where_flag,
 )
 
@@ -73,7 +74,6 @@ __all__ = [
     "press_probabilities",
     "press_share_met",
     "press_threshold",
-    "pressed_button",
     "run_episode",
     "run_protocol",
     "undoes_shs_action",
@@ -247,14 +247,6 @@ def yields(overridden, action, occupant_action, yield_on_override: bool) -> jax.
     """Whether the SHS holds back for the rest of the episode: it did already, or the occupant
     just undid its move (e.g. SHS incT, occupant decT) and ``yield_on_override`` is set."""
     return overridden | (undoes_shs_action(action, occupant_action) & yield_on_override)
-
-
-def pressed_button(occupant_action) -> jax.Array:
-    """The occupant's primitive (``OCCUPANT_ACTIONS`` index) as an SHS action: the TH button it
-    pressed, ``none`` when it set no TH (continue, leave). The SHS's reward is 0 where its
-    action equals this, else −1 (SPEC §4)."""
-    occupant_action = jnp.asarray(occupant_action)
-    return jnp.where(occupant_action >= 2, occupant_action - 2, SHS_NONE).astype(jnp.int32)
 
 
 def episode_presses(record: StepRecord, shape) -> jax.Array:

@@ -58,7 +58,7 @@ from bayes_home.baselines.networks import (
     encode_step,
 )
 from bayes_home.config import N_ACTIVITIES, HomeConfig, check_types, reject
-from bayes_home.home import SHS_NONE, HomeParams, Observation
+from bayes_home.home import SHS_NONE, HomeParams, Observation, imitation_reward, pressed_button
 from bayes_home.shs import (
     PRESS_SAVING,
     WRONG_MOVE_COST,
@@ -74,7 +74,6 @@ from bayes_home.shs import (
     gain_expected,
     press_share_met,
     press_threshold,
-    pressed_button,
     run_protocol,
 )
 from inference.novelty import EMBEDDING_SAMPLES, KS_ALPHA_LSTM, KS_ALPHA_TRANSFORMER, ks_rule
@@ -151,7 +150,7 @@ class NeuralShsConfig:
     # rule held back: True = the proposal and the reward it scores unapplied, as in shadow mode
     # (0 if the occupant pressed that button, else −1); False = the ``none`` taken and its
     # reward, so Q of the proposals learns only from exploration and applied moves (the
-    # Transformer's margins then stopped predicting presses: README, "Experiments B and C").
+    # Transformer's margins then stopped predicting presses: README, "Experiments B and C results").
     learn_held_back: bool = True
 
     def __post_init__(self) -> None:
@@ -363,7 +362,7 @@ def replayed_actions(steps: Step, proposal, learn_held_back: bool) -> tuple[jax.
         return steps.action, steps.shs_reward
     record = steps.record
     held = record.active & (proposal != SHS_NONE) & (steps.action == SHS_NONE)
-    unapplied = jnp.where(pressed_button(record.occupant_action) == proposal, 0.0, -1.0)
+    unapplied = imitation_reward(proposal, pressed_button(record.occupant_action))
     return jnp.where(held, proposal, steps.action), jnp.where(held, unapplied, steps.shs_reward)
 
 

@@ -496,7 +496,8 @@ def test_trained_applied_the_memory_keeps_held_back_proposals_scored_unapplied(p
     keys = jax.random.split(jax.random.key(SEED + 4), GATE_KEYS)
     episodes, steps, traces = play(keys, state, params, occupants, 1.0)  # random proposals
     record = jax.tree.map(np.asarray, steps.record)
-    proposal = np.asarray(traces[1])
+    proposals = traces[1]  # the traces are (features, proposal, margin) per step
+    proposal = np.asarray(proposals)
     assert (np.asarray(steps.action) == SHS_NONE).all()
     pressed = np.array([[OCCUPANT_ACTIONS[a] for a in row] for row in record.occupant_action])
     proposed = np.array([[SHS_ACTIONS[a] for a in row] for row in proposal])
@@ -506,20 +507,22 @@ def test_trained_applied_the_memory_keeps_held_back_proposals_scored_unapplied(p
     buttons = real & (proposed != "none")
     assert (buttons & matched).any() and (buttons & ~matched).any()
 
-    actions, rewards = jax.vmap(lambda s, p: replayed_actions(s, p, True))(steps, traces[1])
+    actions, rewards = jax.vmap(lambda s, p: replayed_actions(s, p, True))(steps, proposals)
     np.testing.assert_array_equal(np.asarray(actions), np.where(real, proposal, SHS_NONE))
     np.testing.assert_array_equal(np.asarray(rewards), np.where(real & ~matched, -1.0, 0.0))
-    taken = jax.vmap(lambda s, p: replayed_actions(s, p, False))(steps, traces[1])
+    taken = jax.vmap(lambda s, p: replayed_actions(s, p, False))(steps, proposals)
     for kept, lived in zip(taken, (steps.action, steps.shs_reward), strict=True):
         np.testing.assert_array_equal(np.asarray(kept), np.asarray(lived))
 
     # what a training episode's end stores in the memory, for the first episode
-    first = jax.tree.map(lambda leaf: leaf[0], (episodes, steps, traces))
-    played = PlayedEpisode(jnp.int32(0), occupants[0], first[1], first[2])
+    episode, first_steps, first_traces = jax.tree.map(
+        lambda leaf: leaf[0], (episodes, steps, traces)
+    )
+    played = PlayedEpisode(jnp.int32(0), occupants[0], first_steps, first_traces)
     end = jax.jit(
         lambda key, state, episode, played: shs.end_episode(key, state, episode, played, True)
     )
-    after, _ = end(jax.random.key(SEED), state, first[0], played)
+    after, _ = end(jax.random.key(SEED), state, episode, played)
     np.testing.assert_array_equal(np.asarray(after.memory.actions[0]), np.asarray(actions[0]))
     np.testing.assert_array_equal(np.asarray(after.memory.rewards[0]), np.asarray(rewards[0]))
 
