@@ -7,6 +7,7 @@ networks learn next to nothing, which the gate tests lean on (their Q-values dif
 than 1), so these tests check the plumbing and the rules, not how well the SHS does.
 """
 
+import dataclasses
 import functools
 
 import jax
@@ -489,7 +490,7 @@ def test_trained_applied_the_memory_keeps_held_back_proposals_scored_unapplied(p
     the SHS takes ``none`` at every step; the replay memory keeps each real step's proposal
     instead, scored as in shadow mode: 0 where the occupant pressed that button (or set no TH,
     for a proposed ``none``), else −1, recomputed here from the actions' names. With
-    ``learn_held_back`` False it keeps what was taken."""
+    ``learn_held_back`` False it keeps what was taken (checked at a training episode's end too)."""
     shs, play = _applied_play(NO_EVIDENCE)  # the episodes played applied, as trained applied
     state = shs.init(jax.random.key(5))
     occupants = jnp.arange(GATE_KEYS) % N_OCCUPANTS
@@ -519,12 +520,19 @@ def test_trained_applied_the_memory_keeps_held_back_proposals_scored_unapplied(p
         lambda leaf: leaf[0], (episodes, steps, traces)
     )
     played = PlayedEpisode(jnp.int32(0), occupants[0], first_steps, first_traces)
-    end = jax.jit(
-        lambda key, state, episode, played: shs.end_episode(key, state, episode, played, True)
-    )
-    after, _ = end(jax.random.key(SEED), state, episode, played)
-    np.testing.assert_array_equal(np.asarray(after.memory.actions[0]), np.asarray(actions[0]))
-    np.testing.assert_array_equal(np.asarray(after.memory.rewards[0]), np.asarray(rewards[0]))
+
+    def stored(controller):
+        """The first memory slot after ``controller``'s training end of that episode."""
+        end = jax.jit(lambda *args: controller.end_episode(*args, True))
+        after, _ = end(jax.random.key(SEED), state, episode, played)
+        return np.asarray(after.memory.actions[0]), np.asarray(after.memory.rewards[0])
+
+    for kept, expected in zip(stored(shs), (actions[0], rewards[0]), strict=True):
+        np.testing.assert_array_equal(kept, np.asarray(expected))
+    taken_only, _ = _applied_play(dataclasses.replace(NO_EVIDENCE, learn_held_back=False))
+    lived = (first_steps.action, first_steps.shs_reward)
+    for kept, expected in zip(stored(taken_only), lived, strict=True):
+        np.testing.assert_array_equal(kept, np.asarray(expected))
 
 
 def test_margin_bins_and_calibrated_probability_by_hand():
