@@ -72,6 +72,7 @@ __all__ = [
     "home_params",
     "imitation_reward",
     "make_home",
+    "move_th",
     "pressable_buttons",
     "pressed_button",
     "where_flag",
@@ -222,8 +223,8 @@ def where_flag(flag, on, off):
     return jnp.where(flag, on, off)
 
 
-def _move(temperature_index, humidity_index, th_action, n_temperatures, n_humidities):
-    """Apply a TH action code (incT, decT, incH, decH, none) on the grid, clamped at its ends."""
+def move_th(temperature_index, humidity_index, th_action, n_temperatures, n_humidities):
+    """Grid indices after a TH action code (incT, decT, incH, decH, none), clamped at the ends."""
     temperature_index = jnp.clip(
         temperature_index + jnp.asarray(_TEMPERATURE_MOVE)[th_action], 0, n_temperatures - 1
     )
@@ -332,7 +333,7 @@ def _transition(home: HomeConfig, training: TrainingConfig, key, state: HomeStat
     t_index, h_index = state.temperature_index, state.humidity_index
     applied = home.shs_applied if shs_applied is None else shs_applied
     if applied is not False:  # where a traced flag is false, ``none`` moves nothing
-        t_index, h_index = _move(
+        t_index, h_index = move_th(
             t_index, h_index, where_flag(applied, shs_action, SHS_NONE), n_t, n_h
         )
     # 2. The occupant: activity level, then (if it sets TH) the option, one primitive.
@@ -343,7 +344,7 @@ def _transition(home: HomeConfig, training: TrainingConfig, key, state: HomeStat
         tables.setting[i, c, k, t_index, h_index], t_index, h_index, epsilon, learning,
     )  # fmt: skip
     setting = choice == SET_TH
-    next_t_index, next_h_index = _move(
+    next_t_index, next_h_index = move_th(
         t_index, h_index, jnp.where(setting, th_action, SHS_NONE), n_t, n_h
     )
     reward = jnp.select(
@@ -401,7 +402,6 @@ def _transition(home: HomeConfig, training: TrainingConfig, key, state: HomeStat
 def _record(home: HomeConfig, state: HomeState, e: Experience, shs_action, primitive) -> StepRecord:
     """The step as logged, from the state before it and what the occupant did."""
     setting = e.choice == SET_TH
-    target_shs = jnp.where(setting, e.th_action, SHS_NONE)
     return StepRecord(
         active=~state.done,
         occupant=e.occupant,
@@ -415,7 +415,9 @@ def _record(home: HomeConfig, state: HomeState, e: Experience, shs_action, primi
         shs_action=shs_action,
         valid=~setting & ~state.done,
         reward=jnp.where(state.done, 0.0, e.reward),
-        shs_reward=jnp.where(state.done, 0.0, imitation_reward(shs_action, target_shs)),
+        shs_reward=jnp.where(
+            state.done, 0.0, imitation_reward(shs_action, pressed_button(primitive))
+        ),
     )
 
 

@@ -112,11 +112,11 @@ def report_lines(name: str, unit: Mapping[str, np.ndarray], record: Mapping) -> 
         f"  per seed: gap {per_seed(f'{g:+.3f}' for g in errors['gap'])}; declared new "
         f"{per_seed(f'{d:.3f}' for d in errors['declared_new'])}",
     ]
-    poshs = record["poshs"]
-    if poshs["readings"] == "grid" or poshs["filter"]["grid"] is not None:
-        from models.preferences import REPRESENTATIONS
+    from experiments.settings import poshs_config_from_table
 
-        step = score_step(REPRESENTATIONS[poshs["representation"]])
+    poshs = poshs_config_from_table(record["poshs"])
+    if poshs.readings == "grid" or poshs.filter.grid is not None:  # as PoshsConfig.for_home
+        step = score_step(poshs.n_activities)
         scores = np.asarray(unit["jsd_known"])
         declared_new = _test_outcomes(unit)[1] == -1
         lines.append(
@@ -129,11 +129,13 @@ def report_lines(name: str, unit: Mapping[str, np.ndarray], record: Mapping) -> 
 
 def settled_cells(activity, temperature, humidity, valid) -> tuple[tuple, ...]:
     """Per activity (0, 1, 2) of one episode, the distinct (°C, %RH) of its valid steps."""
+    from bayes_home.config import N_ACTIVITIES
+
     return tuple(
         tuple(
             sorted({(float(a), float(b)) for a, b in zip(temperature[m], humidity[m], strict=True)})
         )
-        for m in ((activity == k) & valid for k in range(3))
+        for m in ((activity == k) & valid for k in range(N_ACTIVITIES))
     )
 
 
@@ -142,31 +144,29 @@ def cells_text(cells: tuple[tuple, ...]) -> str:
     return " | ".join(" + ".join(f"{a:g}/{b:g}" for a, b in k) or "—" for k in cells)
 
 
-def th_before_shs(temperature_index, humidity_index, shs_action, occupant_action, n_t, n_h):
-    """The grid indices (S,) the SHS saw at each step of an episode, before its own move: the TH
-    the occupant's move left at the step before (the first step: the SHS's move undone)."""
-    from bayes_home.home import SHS_ACTIONS
+def th_before_shs(temperature_index, humidity_index, shs_action, occupant_action, grid):
+    """The grid indices (S,) the SHS saw at each step of an episode, before its own move: where
+    the occupant's press left the TH at the step before; at the first step, the logged TH with
+    the SHS's own move reversed (incT ↔ decT, incH ↔ decH, as ``undoes_shs_action`` pairs
+    them). ``grid``: the home's ``GridConfig``."""
+    from bayes_home.home import SHS_NONE, move_th, pressed_button
 
-    move_t = {"incT": 1, "decT": -1}
-    move_h = {"incH": 1, "decH": -1}
-
-    def moved(index, actions, moves, size, sign):
-        step = np.array([moves.get(SHS_ACTIONS[a], 0) for a in actions])
-        return np.clip(index + sign * step, 0, size - 1)
-
-    pressed = np.where(occupant_action >= 2, occupant_action - 2, len(SHS_ACTIONS) - 1)
-    before_t = np.empty_like(temperature_index)
-    before_h = np.empty_like(humidity_index)
-    before_t[0] = moved(temperature_index[:1], shs_action[:1], move_t, n_t, -1)[0]
-    before_h[0] = moved(humidity_index[:1], shs_action[:1], move_h, n_h, -1)[0]
-    before_t[1:] = moved(temperature_index[:-1], pressed[:-1], move_t, n_t, 1)
-    before_h[1:] = moved(humidity_index[:-1], pressed[:-1], move_h, n_h, 1)
-    return before_t, before_h
+    sizes = grid.n_temperatures, grid.n_humidities
+    pressed = pressed_button(occupant_action[:-1])
+    after_t, after_h = move_th(temperature_index[:-1], humidity_index[:-1], pressed, *sizes)
+    first = int(shs_action[0])
+    reverse = first if first == SHS_NONE else first ^ 1
+    start_t, start_h = move_th(temperature_index[0], humidity_index[0], reverse, *sizes)
+    return np.append(int(start_t), np.asarray(after_t)), np.append(
+        int(start_h), np.asarray(after_h)
+    )
 
 
-def trace_lines(seed: int, log, pool, letters, reading_grid, press_prior: float) -> list[str]:
+def trace_lines(seed: int, log, pool, letters, grid, press_prior: float) -> list[str]:
     """What happened in seed ``seed``'s first test episode declared new (``log``: the protocol's
-    EpisodeLog of that seed, ``pool`` its final PoolState, as NumPy)."""
+    EpisodeLog of that seed, ``pool`` its final PoolState, as NumPy; ``grid``: the home's
+    ``GridConfig``)."""
+    from bayes_home.config import N_ACTIVITIES
     from bayes_home.home import SHS_ACTIONS, SHS_NONE
     from bayes_home.shs import press_probabilities
 
@@ -191,15 +191,13 @@ def trace_lines(seed: int, log, pool, letters, reading_grid, press_prior: float)
         f"{cells_text(here)} (°C/%RH per activity)",
         f"  its {len(training)} training episodes in that outfit settle at {habits}",
     ]
-    low, step = np.asarray(reading_grid.low), np.asarray(reading_grid.step)
-    n_t, n_h = (np.round((np.asarray(reading_grid.high) - low) / step).astype(int) + 1).tolist()
-    t_index = np.round((log.temperature[e] - low[0]) / step[0]).astype(int)
-    h_index = np.round((log.humidity[e] - low[1]) / step[1]).astype(int)
+    t_index = np.rint((log.temperature[e] - grid.temperature_min) / grid.temperature_step)
+    h_index = np.rint((log.humidity[e] - grid.humidity_min) / grid.humidity_step)
     before_t, before_h = th_before_shs(
-        t_index, h_index, log.shs_action[e], log.occupant_action[e], n_t, n_h
+        t_index.astype(int), h_index.astype(int), log.shs_action[e], log.occupant_action[e], grid
     )
     active = pool.active.astype(float)
-    for k in range(3):
+    for k in range(N_ACTIVITIES):
         if any(here[k] == cells_[k] for cells_ in seen):
             continue
         moves = []
@@ -210,7 +208,7 @@ def trace_lines(seed: int, log, pool, letters, reading_grid, press_prior: float)
             p = float(belief @ probability[:, log.shs_action[e][s]])
             moves.append(
                 f"{SHS_ACTIONS[log.shs_action[e][s]]} at "
-                f"{low[0] + step[0] * before_t[s]:g} °C / {low[1] + step[1] * before_h[s]:g} %RH "
+                f"{grid.temperatures[before_t[s]]:g} °C / {grid.humidities[before_h[s]]:g} %RH "
                 f"(p {p:.4f}, belief at most {belief.max():.2f})"
             )
         lines.append(f"  activity {k} differs; the SHS's moves there: " + ", ".join(moves))
@@ -218,8 +216,9 @@ def trace_lines(seed: int, log, pool, letters, reading_grid, press_prior: float)
 
 
 def rerun_cell(name: str, n_seeds: int, occupant_folder: Path):
-    """(the POSHS config, its occupants' letters, the seeds, the protocol's result as NumPy) of
-    Experiment A's cell ``name`` (a unit's file name, e.g. ``poshs_n4``), packaged config."""
+    """(the POSHS config, the home, its occupants' letters, the seeds, the protocol's result as
+    NumPy) of Experiment A's cell ``name`` (a unit's file name, e.g. ``poshs_n4``), run with
+    the packaged config."""
     import jax
 
     from bayes_home.poshs import run_poshs
@@ -239,12 +238,12 @@ def rerun_cell(name: str, n_seeds: int, occupant_folder: Path):
         )
         for seed in config.seed_list
     ]
-    poshs = cell.poshs_config(config).for_home(occupants[0].config.home)
+    poshs = cell.poshs_config(config).for_home(occupants[0].config.home)  # as run_poshs_cell
     result = run_shs_on_seeds(
         run_poshs, "poshs", config, poshs, config.train_episodes, config.test_episodes, occupants
     )
-    letters = config.letters[: cell.n_occupants]
-    return poshs, letters, config.seed_list, jax.tree.map(np.asarray, result)
+    home, letters = occupants[0].config.home, config.letters[: cell.n_occupants]
+    return poshs, home, letters, config.seed_list, jax.tree.map(np.asarray, result)
 
 
 def read_unit_arrays(path: Path) -> tuple[dict[str, np.ndarray], dict]:
@@ -299,7 +298,7 @@ def trace_unit(name: str, unit: Mapping[str, np.ndarray], occupant_folder: Path)
     import jax
 
     n_seeds = np.asarray(unit["phase"]).shape[0]
-    poshs, letters, seeds, result = rerun_cell(name, n_seeds, occupant_folder)
+    poshs, home, letters, seeds, result = rerun_cell(name, n_seeds, occupant_folder)
     if not np.array_equal(result.log.identified, unit["identified"]):
         raise ValueError(
             f"{name}: run again, the cell identifies otherwise than the saved unit (other code, "
@@ -308,7 +307,7 @@ def trace_unit(name: str, unit: Mapping[str, np.ndarray], occupant_folder: Path)
     print("  run again: identifies as the saved unit")
     for index, seed in enumerate(seeds):
         log, pool = jax.tree.map(lambda a, i=index: a[i], (result.log, result.state))
-        for line in trace_lines(seed, log, pool, letters, poshs.filter.grid, poshs.press_prior):
+        for line in trace_lines(seed, log, pool, letters, home.grid, poshs.press_prior):
             print("  " + line)
 
 

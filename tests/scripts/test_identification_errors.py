@@ -147,12 +147,19 @@ def test_settled_cells_per_activity_and_their_text():
 def test_the_th_the_shs_saw_is_the_occupants_last_move_on():
     # incT then continue: the SHS saw index 4 (its own first move undone: none), then the
     # occupant's incT → 5, then 5 (it pressed incT there, logged 6), then 6
+    grid = HomeConfig().grid  # 15 temperatures, 9 humidities
     before_t, before_h = identification_errors.th_before_shs(
         np.array([4, 5, 6, 6]), np.array([2, 2, 2, 2]),
-        np.array([4, 4, 0, 4]), np.array([2, 0, 0, 0]), 15, 9,
+        np.array([4, 4, 0, 4]), np.array([2, 0, 0, 0]), grid,
     )  # fmt: skip
     np.testing.assert_array_equal(before_t, [4, 5, 5, 6])
     np.testing.assert_array_equal(before_h, [2, 2, 2, 2])
+    # a first step where the SHS pressed decH: the TH it saw is the logged one, one step up
+    before_t, before_h = identification_errors.th_before_shs(
+        np.array([4, 4]), np.array([2, 2]), np.array([3, 4]), np.array([0, 0]), grid
+    )
+    np.testing.assert_array_equal(before_h, [3, 2])
+    np.testing.assert_array_equal(before_t, [4, 4])
 
 
 def test_trace_of_a_declared_new_episode():
@@ -162,7 +169,7 @@ def test_trace_of_a_declared_new_episode():
     ½ (4 / 8) + ½ (8 / 12) = 0.5833."""
     from types import SimpleNamespace
 
-    grid = HomeConfig().grid.reading_grid()  # 15…29 °C by 1, 30…70 %RH by 5
+    grid = HomeConfig().grid  # 15…29 °C by 1, 30…70 %RH by 5
     steps = 4
     log = SimpleNamespace(
         phase=np.array([0, 0, 1]),
@@ -198,3 +205,25 @@ def test_trace_of_a_declared_new_episode():
 def test_an_unknown_cell_is_named_before_anything_runs(tmp_path):
     with pytest.raises(ValueError, match="poshs_n9: not a cell of the packaged Experiment A"):
         identification_errors.rerun_cell("poshs_n9", 1, tmp_path)
+
+
+def test_a_cell_run_again_that_identifies_otherwise_is_refused(monkeypatch, capsys, tmp_path):
+    """--trace runs the cell again; if it does not identify as the saved unit did (other code,
+    config or occupants), it says so and traces nothing."""
+    from types import SimpleNamespace
+
+    unit = hand_unit()
+    otherwise = SimpleNamespace(log=SimpleNamespace(identified=unit["identified"] + 1))
+    ran = []
+
+    def rerun(name, n_seeds, folder):
+        ran.append((name, n_seeds, folder))
+        return None, None, ("a", "b"), [0, 1], otherwise
+
+    monkeypatch.setattr(identification_errors, "rerun_cell", rerun)
+    path = saved(tmp_path, unit)
+    assert identification_errors.main(["--trace", "--occupants", str(tmp_path), str(path)]) == 2
+    assert ran == [("poshs_n2", 2, tmp_path)]
+    captured = capsys.readouterr()
+    assert "poshs_n2: run again, the cell identifies otherwise than the saved unit" in captured.err
+    assert "identifies as the saved unit" not in captured.out and "seed 0" not in captured.out
