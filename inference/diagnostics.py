@@ -34,6 +34,7 @@ import arviz
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpyro
 import pandas as pd
 import xarray as xr
 from jax import Array
@@ -389,13 +390,21 @@ def to_datatree(
     dims["temperature_mean_ordered"] = ["occupant"]
     dims["temperature_mean_rest"] = ["occupant", "activity_rest"]
     coords["activity_rest"] = activity_coords[1:]
-    tree = arviz.from_numpyro(mcmc, coords=coords, dims=dims)
-    # ArviZ keeps numpyro's ``diverging`` a JAX array; as NumPy, xarray's reductions of it do not
-    # warn (int64 requested of a 32-bit JAX) each time a summary or plot counts divergences.
-    stats = tree["sample_stats"].to_dataset()
-    tree["sample_stats"] = xr.DataTree(
-        stats.assign({name: stats[name].copy(data=np.asarray(stats[name])) for name in stats})
-    )
+    # What ``arviz.from_numpyro`` builds of a fit_nuts run, without the eager trace of the whole
+    # model it runs to find the observed sites (seconds per model, compiling op by op): this
+    # function writes its own observed_data. The extra fields are NumPy, so xarray's reductions of
+    # ``diverging`` do not warn (int64 of a 32-bit JAX array) when a summary counts divergences.
+    samples = jax.device_get(mcmc.get_samples(group_by_chain=True))
+    stats = jax.device_get(mcmc.get_extra_fields(group_by_chain=True))
+    tree = xr.DataTree.from_dict({
+        "posterior": arviz.dict_to_dataset(
+            samples, inference_library=numpyro, coords=coords, dims=dims
+        ),
+        "sample_stats": arviz.dict_to_dataset(
+            {name: np.asarray(value) for name, value in stats.items()},
+            inference_library=numpyro,
+        ),
+    })  # fmt: skip
     within_std = posterior_within_std(tree)
     per_occupant = occupant_log_likelihoods(posterior_preferences(tree), episodes, grid, within_std)
     identity = np.exp(np.asarray(identity_log_posterior(per_occupant)))

@@ -8,8 +8,9 @@ executed ``.ipynb`` (outputs and figures inside) that opens on any Jupyter front
 A notebook's settings are the assignments in its cell tagged ``parameters``. Other values go into
 a cell inserted after it (as papermill does), so the notebook reads top to bottom as written; the
 small settings of the test suite are in ``small.toml`` beside this file. Kernels run in this
-folder and share the project's JAX compilation cache (``.cache/jax``) and the trained occupants
-the notebooks keep in ``notebooks/cache/``.
+folder and share the project's JAX compilation cache (per user, shared by every clone:
+``bayes_home.compilation_cache``) and the trained occupants the notebooks keep in
+``notebooks/cache/``.
 """
 
 from __future__ import annotations
@@ -24,10 +25,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from bayes_home.compilation_cache import jax_cache_folder
+
 FOLDER = Path(__file__).resolve().parent
 EXECUTED = FOLDER / "executed"
 SMALL_SETTINGS = FOLDER / "small.toml"
-JAX_CACHE = FOLDER.parent / ".cache" / "jax"
 PARAMETERS_TAG = "parameters"
 INJECTED_TAG = "injected-parameters"
 
@@ -112,7 +114,7 @@ def execute(
     from nbclient import NotebookClient
 
     os.environ.setdefault("JAX_PLATFORMS", "cpu")
-    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(JAX_CACHE))
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(jax_cache_folder()))
     # every compile is kept: a notebook's many small programs (filter tables, one-off jits) would
     # otherwise compile again in each kernel, seconds each under load
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")

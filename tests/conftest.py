@@ -1,5 +1,5 @@
-"""Test-wide settings: CPU only, quick XLA compilation, a persistent JAX compilation cache,
-fixed seeds, and which test files share one process under pytest-xdist."""
+"""Test-wide settings: CPU only, quick XLA compilation, a persistent JAX compilation cache (one
+per user), fixed seeds, and which test files share one process under pytest-xdist."""
 
 import os
 from pathlib import Path
@@ -16,7 +16,13 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-_CACHE = Path(__file__).resolve().parent.parent / ".cache" / "jax"
+from bayes_home.compilation_cache import jax_cache_folder, prune  # noqa: E402
+
+# One cache per user, shared by every clone (bayes_home.compilation_cache): a fresh clone then
+# compiles only the programs its code changed.
+_CACHE = jax_cache_folder()
+if os.environ.get("PYTEST_XDIST_WORKER") is None:  # once per run, before the workers start
+    prune(_CACHE)
 jax.config.update("jax_compilation_cache_dir", str(_CACHE))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
