@@ -22,7 +22,7 @@ from pathlib import Path
 __all__ = ["CACHE_VARIABLE", "KEEP_BYTES", "MAX_BYTES", "cache_folder", "jax_cache_folder", "prune"]
 
 CACHE_VARIABLE = "BAYES_HOME_CACHE"
-# [choice] A cold run of the test suite and the notebooks writes about 70 MB; 2 GiB holds many
+# [choice] A cold run of the test suite and the notebooks writes about 60 MB; 2 GiB holds many
 # versions of the code, and pruning to 1 GiB keeps the recent ones.
 MAX_BYTES = 2 * 1024**3
 KEEP_BYTES = 1024**3

@@ -24,7 +24,10 @@ _CACHE = jax_cache_folder()
 if os.environ.get("PYTEST_XDIST_WORKER") is None:  # once per run, before the workers start
     prune(_CACHE)
 jax.config.update("jax_compilation_cache_dir", str(_CACHE))
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+# Every program is kept, the many small ones too (single operations evaluated outside jit): on a
+# fresh clone of d1c2e51 with the user's cache warm, pytest took 5 min 08 s keeping every program
+# against 6 min 04 s keeping those of 0.5 s or more; cold, 10 min 30 s against 10 min 41 s.
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
 
 TEST_DATA = Path(__file__).resolve().parent / "data"
 
