@@ -19,6 +19,8 @@ help:
 	@echo "make bench      print simulation throughput"
 	@echo "make mutants    mutation testing (mutmut) of the POSHS, SHS, filter, novelty, metrics: hours"
 
+# pip --no-compile: Python compiles a module's bytecode when it is first imported. Compiling every
+# installed file up front made the install take 59 s on a fresh clone (pip's cache warm), 27 s without.
 $(STAMP): pyproject.toml constraints.txt scripts/find-python.sh
 	@if [ ! -x $(PY) ]; then \
 	  interpreter=$$(scripts/find-python.sh) || exit 1; \
@@ -26,7 +28,7 @@ $(STAMP): pyproject.toml constraints.txt scripts/find-python.sh
 	  "$$interpreter" -m venv $(VENV) || exit 1; \
 	fi
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -c constraints.txt -e '.[test]'
+	$(PY) -m pip install --quiet --no-compile -c constraints.txt -e '.[test]'
 	@touch $(STAMP)
 
 demo: $(STAMP)
@@ -44,7 +46,7 @@ notebooks: $(STAMP)
 LAB_STAMP := $(VENV)/.lab-installed
 
 $(LAB_STAMP): $(STAMP)
-	$(PY) -m pip install --quiet -c constraints.txt -e '.[test,notebooks]'
+	$(PY) -m pip install --quiet --no-compile -c constraints.txt -e '.[test,notebooks]'
 	@touch $(LAB_STAMP)
 
 lab: $(LAB_STAMP)
