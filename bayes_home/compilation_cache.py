@@ -5,12 +5,14 @@ stripped), the JAX and jaxlib versions, the backend and the XLA flags; a key say
 folder the code was run from. So one cache serves every clone and branch on a machine, and a
 fresh clone's test run compiles only the programs its code changed. The folder is
 ``$BAYES_HOME_CACHE`` if set, else ``$XDG_CACHE_HOME/bayes-home``, else ``~/.cache/bayes-home``;
-the cache is its ``jax/`` subfolder. This module imports nothing heavy: the test suite and the
+the cache is its ``jax/`` subfolder. The test suite, the notebook runner and the ``bayes-home``
+command (:func:`use_for_jax`; not ``bench``, whose compile times would then be cache loads) all
+compile into it. This module imports JAX only in :func:`use_for_jax`: the test suite and the
 notebook runner read it before JAX starts.
 
-Every code change adds programs, so the folder grows; :func:`prune` (run by the test suite at
-its start) deletes the oldest entries once it passes ``MAX_BYTES``, down to ``KEEP_BYTES``. A
-deleted program that is still wanted is compiled again, nothing worse.
+Every code change adds programs, so the folder grows; :func:`prune` (run by the test suite and
+the command at their start) deletes the oldest entries once it passes ``MAX_BYTES``, down to
+``KEEP_BYTES``. A deleted program that is still wanted is compiled again, nothing worse.
 """
 
 from __future__ import annotations
@@ -19,7 +21,15 @@ import os
 from collections.abc import Mapping
 from pathlib import Path
 
-__all__ = ["CACHE_VARIABLE", "KEEP_BYTES", "MAX_BYTES", "cache_folder", "jax_cache_folder", "prune"]
+__all__ = [
+    "CACHE_VARIABLE",
+    "KEEP_BYTES",
+    "MAX_BYTES",
+    "cache_folder",
+    "jax_cache_folder",
+    "prune",
+    "use_for_jax",
+]
 
 CACHE_VARIABLE = "BAYES_HOME_CACHE"
 # [choice] A cold run of the test suite and the notebooks writes about 60 MB; 2 GiB holds many
@@ -64,3 +74,18 @@ def prune(folder: Path, max_bytes: int = MAX_BYTES, keep_bytes: int = KEEP_BYTES
         total -= size
         deleted += 1
     return deleted
+
+
+def use_for_jax() -> Path | None:
+    """Point JAX's persistent compilation cache at this user's folder (pruned first), unless JAX
+    has one already (``JAX_COMPILATION_CACHE_DIR``, or set in the process, as the test suite
+    does); the folder, or None when JAX's setting was left alone. Programs that compile in less
+    than JAX's ``jax_persistent_cache_min_compile_time_secs`` (1 s by default) are not kept."""
+    import jax
+
+    if jax.config.jax_compilation_cache_dir:
+        return None
+    folder = jax_cache_folder()
+    prune(folder)
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    return folder

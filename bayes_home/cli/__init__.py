@@ -5,6 +5,10 @@ import os
 import sys
 
 from bayes_home import __version__
+from bayes_home.compilation_cache import use_for_jax
+
+# Commands that time their own compilation: a program loaded from the cache would read as compiled.
+TIMES_COMPILATION = frozenset({"bench"})
 
 
 def _subcommand_modules():
@@ -55,6 +59,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command not in TIMES_COMPILATION:
+        use_for_jax()  # a second run of a command loads what the first compiled
     try:
         code = int(args.run(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, not at exit

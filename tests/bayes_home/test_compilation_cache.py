@@ -1,11 +1,23 @@
 """Tests of where the compilation cache lives and how it is kept in bounds."""
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import jax
+import pytest
 
-from bayes_home.compilation_cache import CACHE_VARIABLE, cache_folder, jax_cache_folder, prune
+from bayes_home import cli
+from bayes_home.cli import bench as cli_bench
+from bayes_home.cli import report as cli_report
+from bayes_home.compilation_cache import (
+    CACHE_VARIABLE,
+    cache_folder,
+    jax_cache_folder,
+    prune,
+    use_for_jax,
+)
 
 
 def test_the_variable_wins_then_xdg_then_the_home_folder(tmp_path, monkeypatch):
@@ -53,3 +65,33 @@ def test_prune_deletes_the_oldest_down_to_what_it_keeps(tmp_path):
 
 def test_prune_of_a_missing_folder_does_nothing(tmp_path):
     assert prune(tmp_path / "nowhere", max_bytes=0, keep_bytes=0) == 0
+
+
+def test_a_cache_jax_already_has_is_left_alone():
+    before = jax.config.jax_compilation_cache_dir
+    assert use_for_jax() is None  # the suite set one
+    assert jax.config.jax_compilation_cache_dir == before
+
+
+def test_without_a_cache_jax_compiles_into_the_users(tmp_path):
+    environment = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+    environment[CACHE_VARIABLE] = str(tmp_path)
+    script = "import jax; from bayes_home.compilation_cache import use_for_jax; "
+    script += "print(use_for_jax(), jax.config.jax_compilation_cache_dir)"
+    out = subprocess.run(
+        [sys.executable, "-c", script], env=environment, capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert out == [str(tmp_path / "jax")] * 2
+
+
+@pytest.mark.parametrize(("argv", "uses_cache"), [(["report", "runs"], True), (["bench"], False)])
+def test_the_command_compiles_into_the_cache_except_when_it_times_compiling(
+    monkeypatch, argv, uses_cache
+):
+    """The commands themselves are replaced: only the choice of cache is under test."""
+    calls = []
+    monkeypatch.setattr(cli, "use_for_jax", lambda: calls.append(True))
+    monkeypatch.setattr(cli_report, "run_report", lambda args: 0)
+    monkeypatch.setattr(cli_bench, "run", lambda args: 0)
+    assert cli.main(argv) == 0
+    assert calls == ([True] if uses_cache else [])
