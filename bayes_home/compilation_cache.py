@@ -5,10 +5,10 @@ stripped), the JAX and jaxlib versions, the backend and the XLA flags; a key say
 folder the code was run from. So one cache serves every clone and branch on a machine, and a
 fresh clone's test run compiles only the programs its code changed. The folder is
 ``$BAYES_HOME_CACHE`` if set, else ``$XDG_CACHE_HOME/bayes-home``, else ``~/.cache/bayes-home``;
-the cache is its ``jax/`` subfolder. The test suite, the notebook runner and the ``bayes-home``
-command (:func:`use_for_jax`; not ``bench``, whose compile times would then be cache loads) all
-compile into it. This module imports JAX only in :func:`use_for_jax`: the test suite and the
-notebook runner read it before JAX starts.
+the cache is its ``jax/`` subfolder. The test suite and the ``bayes-home`` command
+(:func:`use_for_jax`; not ``bench``, whose compile times would then be cache loads) and the
+notebook runner's kernels all compile into it. This module imports JAX only in
+:func:`use_for_jax`: the test suite and the notebook runner read it before JAX starts.
 
 Every code change adds programs, so the folder grows; :func:`prune` (run by the test suite and
 the command at their start) deletes the oldest entries once it passes ``MAX_BYTES``, down to
@@ -55,14 +55,17 @@ def prune(folder: Path, max_bytes: int = MAX_BYTES, keep_bytes: int = KEEP_BYTES
     """If the files directly in ``folder`` take more than ``max_bytes``, delete the least
     recently written until at most ``keep_bytes`` remain; the number deleted. A missing folder,
     or a file another process deletes meanwhile, is no error."""
+    if not folder.is_dir():
+        return 0
     entries = []
-    for path in folder.glob("*") if folder.is_dir() else ():
-        try:
-            status = path.stat()
-        except FileNotFoundError:
-            continue
-        if path.is_file():
-            entries.append((status.st_mtime, status.st_size, path))
+    with os.scandir(folder) as listing:
+        for entry in listing:
+            try:
+                if entry.is_file(follow_symlinks=False):
+                    status = entry.stat(follow_symlinks=False)
+                    entries.append((status.st_mtime, status.st_size, Path(entry.path)))
+            except FileNotFoundError:
+                continue
     total = sum(size for _, size, _ in entries)
     if total <= max_bytes:
         return 0
@@ -76,16 +79,18 @@ def prune(folder: Path, max_bytes: int = MAX_BYTES, keep_bytes: int = KEEP_BYTES
     return deleted
 
 
-def use_for_jax() -> Path | None:
-    """Point JAX's persistent compilation cache at this user's folder (pruned first), unless JAX
-    has one already (``JAX_COMPILATION_CACHE_DIR``, or set in the process, as the test suite
-    does); the folder, or None when JAX's setting was left alone. Programs that compile in less
-    than JAX's ``jax_persistent_cache_min_compile_time_secs`` (1 s by default) are not kept."""
+def use_for_jax(prune_first: bool = True) -> Path | None:
+    """Point JAX's persistent compilation cache at this user's folder (pruned first, unless
+    ``prune_first`` is False), unless JAX has one already (``JAX_COMPILATION_CACHE_DIR``, or set
+    earlier in the process); the folder, or None when JAX's setting was left alone. Programs that
+    compile in less than ``jax_persistent_cache_min_compile_time_secs`` (JAX's default 1 s) are
+    not kept."""
     import jax
 
     if jax.config.jax_compilation_cache_dir:
         return None
     folder = jax_cache_folder()
-    prune(folder)
+    if prune_first:
+        prune(folder)
     jax.config.update("jax_compilation_cache_dir", str(folder))
     return folder

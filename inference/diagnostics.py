@@ -379,7 +379,13 @@ def to_datatree(
     ``grid`` is the one the model was fitted on (recorded in the posterior's attributes);
     ``scoring_grid``, if given, is the grid whose cells the stored per-episode log-likelihood
     scores instead (a continuous model judged on grid readings, for LOO beside a grid model)."""
-    n_occupants = int(mcmc.get_samples()["temperature_std"].shape[-2])
+    # What ``arviz.from_numpyro`` builds of a fit_nuts run, without the eager trace of the whole
+    # model it runs to find the observed sites (seconds per model, compiling op by op): this
+    # function writes its own observed_data. device_get makes the extra fields NumPy, so xarray's
+    # reductions of ``diverging`` do not warn (int64 of a 32-bit JAX array).
+    samples = jax.device_get(mcmc.get_samples(group_by_chain=True))
+    stats = jax.device_get(mcmc.get_extra_fields(group_by_chain=True))
+    n_occupants = int(samples["temperature_std"].shape[-2])
     activity_coords = list(range(n_activities)) if n_activities > 1 else ["all"]
     coords = {
         "occupant": list(range(n_occupants)),
@@ -390,20 +396,11 @@ def to_datatree(
     dims["temperature_mean_ordered"] = ["occupant"]
     dims["temperature_mean_rest"] = ["occupant", "activity_rest"]
     coords["activity_rest"] = activity_coords[1:]
-    # What ``arviz.from_numpyro`` builds of a fit_nuts run, without the eager trace of the whole
-    # model it runs to find the observed sites (seconds per model, compiling op by op): this
-    # function writes its own observed_data. The extra fields are NumPy, so xarray's reductions of
-    # ``diverging`` do not warn (int64 of a 32-bit JAX array) when a summary counts divergences.
-    samples = jax.device_get(mcmc.get_samples(group_by_chain=True))
-    stats = jax.device_get(mcmc.get_extra_fields(group_by_chain=True))
     tree = xr.DataTree.from_dict({
         "posterior": arviz.dict_to_dataset(
             samples, inference_library=numpyro, coords=coords, dims=dims
         ),
-        "sample_stats": arviz.dict_to_dataset(
-            {name: np.asarray(value) for name, value in stats.items()},
-            inference_library=numpyro,
-        ),
+        "sample_stats": arviz.dict_to_dataset(stats, inference_library=numpyro),
     })  # fmt: skip
     within_std = posterior_within_std(tree)
     per_occupant = occupant_log_likelihoods(posterior_preferences(tree), episodes, grid, within_std)

@@ -169,6 +169,7 @@ def trace_lines(seed: int, log, pool, letters, grid, press_prior: float) -> list
     from bayes_home.config import N_ACTIVITIES
     from bayes_home.home import SHS_ACTIONS, SHS_NONE
     from bayes_home.shs import press_probabilities
+    from models.grid import grid_index
 
     new = np.flatnonzero((log.phase == 1) & log.declared_new)
     if not len(new):
@@ -191,10 +192,11 @@ def trace_lines(seed: int, log, pool, letters, grid, press_prior: float) -> list
         f"{cells_text(here)} (°C/%RH per activity)",
         f"  its {len(training)} training episodes in that outfit settle at {habits}",
     ]
-    t_index = np.rint((log.temperature[e] - grid.temperature_min) / grid.temperature_step)
-    h_index = np.rint((log.humidity[e] - grid.humidity_min) / grid.humidity_step)
+    readings = grid.reading_grid()
+    t_index = np.asarray(grid_index(log.temperature[e], readings, 0))
+    h_index = np.asarray(grid_index(log.humidity[e], readings, 1))
     before_t, before_h = th_before_shs(
-        t_index.astype(int), h_index.astype(int), log.shs_action[e], log.occupant_action[e], grid
+        t_index, h_index, log.shs_action[e], log.occupant_action[e], grid
     )
     active = pool.active.astype(float)
     for k in range(N_ACTIVITIES):

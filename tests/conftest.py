@@ -16,14 +16,11 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from bayes_home.compilation_cache import jax_cache_folder, prune  # noqa: E402
+from bayes_home.compilation_cache import use_for_jax  # noqa: E402
 
 # One cache per user, shared by every clone (bayes_home.compilation_cache): a fresh clone then
-# compiles only the programs its code changed.
-_CACHE = jax_cache_folder()
-if os.environ.get("PYTEST_XDIST_WORKER") is None:  # once per run, before the workers start
-    prune(_CACHE)
-jax.config.update("jax_compilation_cache_dir", str(_CACHE))
+# compiles only the programs its code changed. Pruned once per run, before the workers start.
+use_for_jax(prune_first=os.environ.get("PYTEST_XDIST_WORKER") is None)
 # Every program is kept, the many small ones too (single operations evaluated outside jit): on a
 # fresh clone of d1c2e51 with the user's cache warm, pytest took 5 min 08 s keeping every program
 # against 6 min 04 s keeping those of 0.5 s or more; cold, 10 min 30 s against 10 min 41 s.

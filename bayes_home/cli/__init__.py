@@ -7,9 +7,6 @@ import sys
 from bayes_home import __version__
 from bayes_home.compilation_cache import use_for_jax
 
-# Commands that time their own compilation: a program loaded from the cache would read as compiled.
-TIMES_COMPILATION = frozenset({"bench"})
-
 
 def _subcommand_modules():
     """The modules that define subcommands, imported lazily so ``--help`` stays fast."""
@@ -49,6 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Run 'bayes-home COMMAND --help' for the options of one command.",
     )
     parser.add_argument("--version", action="version", version=f"bayes-home {__version__}")
+    # A command that times its own compilation (bench) sets this False: a program loaded from
+    # the compilation cache would read as compiled.
+    parser.set_defaults(compilation_cache=True)
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module in _subcommand_modules():
         module.add_parser(subparsers)
@@ -59,8 +59,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.command not in TIMES_COMPILATION:
-        use_for_jax()  # a second run of a command loads what the first compiled
+    if args.compilation_cache:  # a second run of a command loads what the first compiled
+        use_for_jax()
     try:
         code = int(args.run(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, not at exit

@@ -44,7 +44,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--skip-devices", action="store_true", help="no 1 vs 2 device figure")
     parser.add_argument("--skip-envs", action="store_true", help="no RL-environment figures")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
-    parser.set_defaults(run=run)
+    parser.set_defaults(run=run, compilation_cache=False)  # it times compiling
 
 
 def _timed(function, repeats: int) -> tuple[float, float]:

@@ -1,5 +1,6 @@
 """Tests of where the compilation cache lives and how it is kept in bounds."""
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -8,7 +9,7 @@ from pathlib import Path
 import jax
 import pytest
 
-from bayes_home import cli
+from bayes_home import cli, compilation_cache
 from bayes_home.cli import bench as cli_bench
 from bayes_home.cli import report as cli_report
 from bayes_home.compilation_cache import (
@@ -33,8 +34,10 @@ def test_the_variable_wins_then_xdg_then_the_home_folder(tmp_path, monkeypatch):
     assert jax_cache_folder(both) == tmp_path / "mine" / "jax"
 
 
-def test_the_suite_compiles_into_the_users_cache():
-    assert Path(jax.config.jax_compilation_cache_dir) == jax_cache_folder(os.environ)
+def test_the_suite_compiles_into_the_users_cache_unless_jax_is_given_one():
+    given = os.environ.get("JAX_COMPILATION_CACHE_DIR")
+    expected = Path(given) if given else jax_cache_folder(os.environ)
+    assert Path(jax.config.jax_compilation_cache_dir) == expected
 
 
 def _entries(folder: Path, sizes: list[int]) -> list[Path]:
@@ -95,3 +98,18 @@ def test_the_command_compiles_into_the_cache_except_when_it_times_compiling(
     monkeypatch.setattr(cli_bench, "run", lambda args: 0)
     assert cli.main(argv) == 0
     assert calls == ([True] if uses_cache else [])
+
+
+def test_prune_skips_an_entry_another_process_deleted_meanwhile(tmp_path, monkeypatch):
+    """The listing still names the file (its type cached), but it is gone when stat asks."""
+    paths = _entries(tmp_path, [100, 100, 100, 100])
+    listed = os.scandir
+
+    def listing_then_deletion(folder):
+        entries = list(listed(folder))
+        paths[0].unlink()
+        return contextlib.nullcontext(entries)
+
+    monkeypatch.setattr(compilation_cache.os, "scandir", listing_then_deletion)
+    assert prune(tmp_path, max_bytes=250, keep_bytes=150) == 2  # 300 left → 200 → 100
+    assert [path.exists() for path in paths] == [False, False, False, True]
