@@ -30,6 +30,7 @@ __all__ = [
     "comfort_target",
     "epsilon_greedy",
     "felt_comfort_tables",
+    "first_argmax",
     "initial_tables",
     "learn",
 ]
@@ -194,12 +195,28 @@ def epsilon_greedy(key, q, epsilon, allowed=None):
     allowed = jnp.ones(q.shape, bool) if allowed is None else allowed
     masked = jnp.where(allowed, q, -jnp.inf)
     if isinstance(epsilon, int | float) and epsilon == 0:
-        return jnp.argmax(masked)
+        return first_argmax(masked)
     key_explore, key_pick = jax.random.split(key)
     best = allowed & (masked == masked.max())
     explore = jax.random.uniform(key_explore) < epsilon
     candidates = jnp.where(explore, allowed, best)
-    return jax.random.categorical(key_pick, jnp.where(candidates, 0.0, -jnp.inf))
+    # jax.random.categorical's Gumbel-max draw over the candidates, its argmax as first_argmax
+    noise = jax.random.gumbel(key_pick, q.shape)
+    return first_argmax(noise + jnp.where(candidates, 0.0, -jnp.inf))
+
+
+def first_argmax(values) -> jax.Array:
+    """``jnp.argmax`` over the last (short) axis, the lowest index among equal largest values,
+    written as comparisons along it: elementwise work that XLA vectorises over a batch, where
+    its reduction of (value, index) pairs ran one element at a time (a quarter less CPU time per
+    training chunk of 1024 learners, README "Benchmarks"). No NaN handling: a choice's values
+    are never NaN."""
+    best, index = values[..., 0], jnp.zeros(values.shape[:-1], jnp.int32)
+    for action in range(1, values.shape[-1]):
+        better = values[..., action] > best
+        best = jnp.where(better, values[..., action], best)
+        index = jnp.where(better, action, index)
+    return index
 
 
 def _q_update(table, index, target, alpha):

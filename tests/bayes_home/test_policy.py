@@ -1,9 +1,12 @@
 """The occupant's start tables: the comfort distance, the felt-comfort start (against hand-computed
-values and a brute-force distance) and the paper's optimistic start, per clothing level."""
+values and a brute-force distance) and the paper's optimistic start, per clothing level; and its
+ε-greedy choices against NumPy's argmax and JAX's own categorical sampler."""
 
 import dataclasses
 import itertools
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -14,7 +17,9 @@ from bayes_home.policy import (
     LEAVE,
     SET_TH,
     comfort_distance,
+    epsilon_greedy,
     felt_comfort_tables,
+    first_argmax,
     initial_tables,
 )
 from bayes_home.schedules import activity_rewards, leave_costs
@@ -200,3 +205,59 @@ def test_felt_comfort_stays_at_the_least_uncomfortable_th_when_none_is_comfortab
         target = np.unravel_index(penalty[level].argmax(), penalty[level].shape)
         q = activity[level][target]
         assert q[CONTINUE] > q[SET_TH], (level, q)
+
+
+# -- ε-greedy choices -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("n_actions", [1, 2, 3, 4, 5])
+def test_first_argmax_is_numpys_argmax_with_ties_and_excluded_actions(rng, n_actions):
+    # Values from a small set (many ties) with −inf for excluded actions, whole rows of −inf too.
+    values = rng.choice([-np.inf, -1.0, 0.0, 0.5, 2.0], size=(2000, n_actions))
+    np.testing.assert_array_equal(first_argmax(jnp.asarray(values)), np.argmax(values, axis=-1))
+
+
+def _categorical_reference(key, q, epsilon, allowed):
+    """The ε-greedy choice through JAX's documented sampler (``jax.random.categorical``)."""
+    key_explore, key_pick = jax.random.split(key)
+    masked = jnp.where(allowed, q, -jnp.inf)
+    best = allowed & (masked == masked.max())
+    candidates = jnp.where(jax.random.uniform(key_explore) < epsilon, allowed, best)
+    return jax.random.categorical(key_pick, jnp.where(candidates, 0.0, -jnp.inf))
+
+
+@pytest.mark.parametrize("epsilon", [0.0, 0.3, 1.0])
+@pytest.mark.parametrize("n_actions", [3, 4])
+def test_epsilon_greedy_is_jax_categorical_over_the_candidates(rng, epsilon, n_actions):
+    # Tied Q-values and random masks (at least one action allowed), a traced ε: the same
+    # choice as the categorical sampler for every key.
+    size = 3000
+    q = jnp.asarray(rng.choice([0.0, 1.0, 1.5], size=(size, n_actions)))
+    allowed = rng.random((size, n_actions)) < 0.7
+    allowed[np.arange(size), rng.integers(0, n_actions, size)] = True
+    keys = jax.random.split(jax.random.key(11), size)
+
+    @jax.jit
+    def both(keys, q, allowed, epsilon):
+        def each(choose):
+            return jax.vmap(lambda key, q, allowed: choose(key, q, epsilon, allowed))(
+                keys, q, allowed
+            )
+
+        return each(epsilon_greedy), each(_categorical_reference)
+
+    ours, reference = both(keys, q, jnp.asarray(allowed), epsilon)
+    np.testing.assert_array_equal(ours, reference)
+    assert np.asarray(allowed)[np.arange(size), np.asarray(ours)].all()
+
+
+def test_a_frozen_occupant_takes_the_lowest_best_action_without_noise():
+    q = jnp.asarray([1.0, 3.0, 3.0, 0.0])
+    assert epsilon_greedy(None, q, 0) == 1
+    assert epsilon_greedy(None, q, 0.0, jnp.asarray([True, False, True, True])) == 2
+    # A traced ε of 0 still draws, and picks uniformly among the tied best.
+    keys = jax.random.split(jax.random.key(3), 4000)
+    picks = np.asarray(jax.vmap(lambda key: epsilon_greedy(key, q, jnp.float32(0.0)))(keys))
+    assert set(np.unique(picks)) == {1, 2}
+    # 4000 fair coin flips: the share of 1 is 0.5 within 5 standard errors (0.04).
+    assert abs((picks == 1).mean() - 0.5) < 0.04
