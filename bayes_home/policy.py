@@ -195,7 +195,7 @@ def epsilon_greedy(key, q, epsilon, allowed=None):
     allowed = jnp.ones(q.shape, bool) if allowed is None else allowed
     masked = jnp.where(allowed, q, -jnp.inf)
     if isinstance(epsilon, int | float) and epsilon == 0:
-        return first_argmax(masked)
+        return jnp.argmax(masked)  # first_argmax gained nothing here (one home: slower)
     key_explore, key_pick = jax.random.split(key)
     best = allowed & (masked == masked.max())
     explore = jax.random.uniform(key_explore) < epsilon
@@ -207,16 +207,13 @@ def epsilon_greedy(key, q, epsilon, allowed=None):
 
 def first_argmax(values) -> jax.Array:
     """``jnp.argmax`` over the last (short) axis, the lowest index among equal largest values,
-    written as comparisons along it: elementwise work that XLA vectorises over a batch, where
-    its reduction of (value, index) pairs ran one element at a time (a quarter less CPU time per
-    training chunk of 1024 learners, README "Benchmarks"). No NaN handling: a choice's values
-    are never NaN."""
-    best, index = values[..., 0], jnp.zeros(values.shape[:-1], jnp.int32)
-    for action in range(1, values.shape[-1]):
-        better = values[..., action] > best
-        best = jnp.where(better, values[..., action], best)
-        index = jnp.where(better, action, index)
-    return index
+    as two plain reductions: the largest value, then the lowest index that holds it. XLA's CPU
+    backend ran ``jnp.argmax``'s one reduction of (value, index) pairs an element at a time (these
+    two cost about a quarter less CPU time per training chunk of 1024 learners, README
+    "Benchmarks"). No NaN handling: a choice's values are never NaN."""
+    actions = jnp.arange(values.shape[-1], dtype=jnp.int32)
+    best = values == values.max(-1, keepdims=True)
+    return jnp.where(best, actions, values.shape[-1]).min(-1)
 
 
 def _q_update(table, index, target, alpha):
