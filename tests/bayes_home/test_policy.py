@@ -255,7 +255,10 @@ def test_a_frozen_occupant_takes_the_lowest_best_action_without_noise():
     q = jnp.asarray([1.0, 3.0, 3.0, 0.0])
     assert epsilon_greedy(None, q, 0) == 1
     assert epsilon_greedy(None, q, 0.0, jnp.asarray([True, False, True, True])) == 2
-    # A traced ε of 0 still draws, and picks uniformly among the tied best.
+
+
+def test_a_traced_epsilon_of_0_picks_uniformly_among_the_tied_best():
+    q = jnp.asarray([1.0, 3.0, 3.0, 0.0])
     keys = jax.random.split(jax.random.key(3), 4000)
     picks = np.asarray(jax.vmap(lambda key: epsilon_greedy(key, q, jnp.float32(0.0)))(keys))
     assert set(np.unique(picks)) == {1, 2}
