@@ -48,16 +48,22 @@ from bayes_home.config import (
     clothing_level_count,
 )
 from bayes_home.policy import (
+    ACTIVITY_ACTIONS,
     CONTINUE,
     LEAVE,
+    N_TH_ACTIONS,
     SET_TH,
+    ChoiceDraws,
     Experience,
     OccupantTables,
-    epsilon_greedy,
+    choice_draws,
+    drawn_choice,
+    frozen,
     initial_tables,
     learn,
 )
 from bayes_home.schedules import activity_rewards, leave_costs
+from bayes_home.threefry import use_unrolled_threefry
 
 __all__ = [
     "OCCUPANT_ACTIONS",
@@ -67,6 +73,7 @@ __all__ = [
     "HomeParams",
     "HomeState",
     "Observation",
+    "StepDraws",
     "StepRecord",
     "greedy_press",
     "home_params",
@@ -75,6 +82,7 @@ __all__ = [
     "move_th",
     "pressable_buttons",
     "pressed_button",
+    "step_draws",
     "where_flag",
 ]
 
@@ -87,6 +95,8 @@ SHS_NONE = 4
 # backend, after which its distributed runtime (reproduce --coordinator) can no longer start.
 _TEMPERATURE_MOVE = np.array([1, -1, 0, 0, 0], dtype=np.int32)
 _HUMIDITY_MOVE = np.array([0, 0, 1, -1, 0], dtype=np.int32)
+# The occupants' random numbers, the same bits drawn faster on the CPU (bayes_home.threefry).
+UNROLLED_THREEFRY = use_unrolled_threefry()
 
 
 def pressed_button(occupant_action) -> jax.Array:
@@ -162,8 +172,8 @@ class Home(NamedTuple):
     # (key, state, shs_action, params, epsilon=0.0, shs_applied=None)
     #   -> (obs, state, shs_reward, done, record)
     step: Callable[..., tuple[Observation, HomeState, jax.Array, jax.Array, StepRecord]]
-    # (key, state, shs_action, params, epsilon, alpha, learning, shs_applied=None)
-    #   -> (state, tables, record, experience)
+    # (draws, state, shs_action, params, epsilon, alpha, learning, shs_applied=None)
+    #   -> (state, tables, record, experience); draws from ``step_draws``
     transition: Callable[..., tuple[HomeState, OccupantTables, StepRecord, Experience]]
     learn: Callable[..., OccupantTables]  # (tables, experience, pmv, alpha) -> tables
 
@@ -234,11 +244,32 @@ def move_th(temperature_index, humidity_index, th_action, n_temperatures, n_humi
     return temperature_index, humidity_index
 
 
-def _choose_activity(key, tables, occupant, clothing, progress, epsilon):
+class StepDraws(NamedTuple):
+    """The random numbers of one step's three ε-greedy choices (``step_draws``)."""
+
+    activity: ChoiceDraws  # continue, leave or setTH
+    setting: ChoiceDraws  # the TH option's button
+    root: ChoiceDraws  # the next activity, after a leave or a completion
+
+
+def step_draws(key, epsilon) -> StepDraws:
+    """What one step draws from its key; nothing for a frozen occupant (``epsilon`` the Python
+    number 0). No draw depends on the state, so training makes a whole episode's at once, before
+    its steps: one batch that XLA vectorises (inside the step it ran as 14 small loops)."""
+    if frozen(epsilon):
+        return StepDraws(None, None, None)
+    key_activity, key_setting, key_root = jax.random.split(key, 3)
+    return StepDraws(
+        choice_draws(key_activity, len(ACTIVITY_ACTIONS)),
+        choice_draws(key_setting, N_TH_ACTIONS),
+        choice_draws(key_root, N_ACTIVITIES),
+    )
+
+
+def _choose_activity(draws: ChoiceDraws | None, tables, occupant, clothing, progress, epsilon):
     """The root's ε-greedy choice among the unfinished activities."""
-    unfinished = progress < ACTIVITY_LENGTH
     q = tables.root[occupant, clothing, progress[0], progress[1], progress[2]]
-    return epsilon_greedy(key, q, epsilon, unfinished)
+    return drawn_choice(draws, q, epsilon, progress < ACTIVITY_LENGTH)
 
 
 def _observe(state: HomeState) -> Observation:
@@ -265,7 +296,8 @@ def _reset(home: HomeConfig, key, params: HomeParams, occupant, epsilon=0.0, clo
         t_index, h_index = (jnp.int32(index) for index in grid.reset_index)
     progress = jnp.zeros(N_ACTIVITIES, jnp.int32)
     occupant = jnp.asarray(occupant, jnp.int32)
-    activity = _choose_activity(key_root, params.tables, occupant, clothing, progress, epsilon)
+    draws = None if frozen(epsilon) else choice_draws(key_root, N_ACTIVITIES)
+    activity = _choose_activity(draws, params.tables, occupant, clothing, progress, epsilon)
     state = HomeState(
         occupant=occupant,
         clothing=clothing,
@@ -282,13 +314,12 @@ def _reset(home: HomeConfig, key, params: HomeParams, occupant, epsilon=0.0, clo
     return _observe(state), state
 
 
-def _occupant_choice(home: HomeConfig, keys, q_activity, q_setting, t_index, h_index, epsilon,
-                     learning):  # fmt: skip
+def _occupant_choice(home: HomeConfig, draws: StepDraws, q_activity, q_setting, t_index,
+                     h_index, epsilon, learning):  # fmt: skip
     """The occupant's activity-level choice and TH option at grid point (t_index, h_index)."""
-    key_activity, key_setting = keys
-    choice = epsilon_greedy(key_activity, q_activity, epsilon)
+    choice = drawn_choice(draws.activity, q_activity, epsilon)
     pressable = pressable_buttons(home, t_index, h_index, learning)
-    return choice, epsilon_greedy(key_setting, q_setting, epsilon, pressable)
+    return choice, drawn_choice(draws.setting, q_setting, epsilon, pressable)
 
 
 def greedy_press(home: HomeConfig, state: HomeState, params: HomeParams) -> jax.Array:
@@ -298,7 +329,7 @@ def greedy_press(home: HomeConfig, state: HomeState, params: HomeParams) -> jax.
     tables, i, c, k = params.tables, state.occupant, state.clothing, state.activity
     t_index, h_index = state.temperature_index, state.humidity_index
     choice, th_action = _occupant_choice(
-        home, (None, None), tables.activity[i, c, k, state.progress[k], t_index, h_index],
+        home, step_draws(None, 0.0), tables.activity[i, c, k, state.progress[k], t_index, h_index],
         tables.setting[i, c, k, t_index, h_index], t_index, h_index, 0.0, False,
     )  # fmt: skip
     return jnp.where(choice == SET_TH, th_action, SHS_NONE).astype(jnp.int32)
@@ -318,13 +349,14 @@ def pressable_buttons(home: HomeConfig, t_index, h_index, learning: bool) -> jax
     return movable | (not skip)
 
 
-def _transition(home: HomeConfig, training: TrainingConfig, key, state: HomeState, shs_action,
-                params: HomeParams, epsilon, alpha, learning, shs_applied=None):  # fmt: skip
-    """One primitive step; with ``learning`` the occupant's Q-tables are updated. ``shs_applied``
-    (a Python bool, or traced: one program for both modes) overrides ``home.shs_applied``.
+def _transition(home: HomeConfig, training: TrainingConfig, draws: StepDraws,
+                state: HomeState, shs_action, params: HomeParams, epsilon, alpha, learning,
+                shs_applied=None):  # fmt: skip
+    """One primitive step, its random numbers ``draws = step_draws(key, epsilon)``; with
+    ``learning`` the occupant's Q-tables are updated. ``shs_applied`` (a Python bool, or traced:
+    one program for both modes) overrides ``home.shs_applied``.
 
     Returns (state, tables, record, experience)."""
-    key_activity, key_setting, key_root = jax.random.split(key, 3)
     grid = home.grid
     n_t, n_h = grid.n_temperatures, grid.n_humidities
     tables, i, c = params.tables, state.occupant, state.clothing
@@ -340,7 +372,7 @@ def _transition(home: HomeConfig, training: TrainingConfig, key, state: HomeStat
     k = state.activity
     t = state.progress[k]
     choice, th_action = _occupant_choice(
-        home, (key_activity, key_setting), tables.activity[i, c, k, t, t_index, h_index],
+        home, draws, tables.activity[i, c, k, t, t_index, h_index],
         tables.setting[i, c, k, t_index, h_index], t_index, h_index, epsilon, learning,
     )  # fmt: skip
     setting = choice == SET_TH
@@ -377,7 +409,7 @@ def _transition(home: HomeConfig, training: TrainingConfig, key, state: HomeStat
     # 3. After a leave or a completion the root picks the next unfinished activity.
     next_activity = jnp.where(
         stint_over & ~all_complete,
-        _choose_activity(key_root, tables, i, c, next_progress, epsilon),
+        _choose_activity(draws.root, tables, i, c, next_progress, epsilon),
         k,
     ).astype(jnp.int32)
     record = _record(home, state, experience, shs_action, jnp.where(setting, 2 + th_action, choice))
@@ -430,7 +462,7 @@ def make_home(home: HomeConfig, training: TrainingConfig | None = None) -> Home:
         """Gymnax-style step with frozen occupants: (obs, state, shs_reward, done, record);
         ``shs_applied`` as in ``_transition``."""
         new_state, _, record, _ = transition(
-            key, state, shs_action, params, epsilon, 0.0, False, shs_applied
+            step_draws(key, epsilon), state, shs_action, params, epsilon, 0.0, False, shs_applied
         )
         return _observe(new_state), new_state, record.shs_reward, new_state.done, record
 

@@ -33,6 +33,7 @@ from bayes_home.home import (
     StepRecord,
     home_params,
     make_home,
+    step_draws,
 )
 from bayes_home.policy import OccupantTables
 from inference.files import atomic_write
@@ -130,17 +131,21 @@ def make_train_chunk(config: SimulationConfig) -> Callable:
             local = params._replace(tables=tables)
             _, state = env.reset(key_reset, local, 0, epsilon, clothing=0)
 
-            def run_step(carry, key_step):
-                state, tables = carry
+            def draw_step(key_step):
                 key_step, push = training_disturbance(key_step, training.disturbance_rate)
+                return step_draws(key_step, epsilon), push
+
+            def run_step(carry, inputs):
+                state, tables = carry
+                draws, push = inputs
                 state, tables, record, experience = env.transition(
-                    key_step, state, push, params._replace(tables=tables), epsilon, alpha, True
+                    draws, state, push, params._replace(tables=tables), epsilon, alpha, True
                 )
                 return (state, tables), (record, experience)
 
-            (_, tables), (records, experiences) = jax.lax.scan(
-                run_step, (state, tables), jax.random.split(key_steps, home.max_steps)
-            )
+            # Every step's random numbers at once, before the steps (none depends on the state)
+            steps = jax.vmap(draw_step)(jax.random.split(key_steps, home.max_steps))
+            (_, tables), (records, experiences) = jax.lax.scan(run_step, (state, tables), steps)
             if training.backward_replay:
                 # [choice] Replay the episode last step first: penalties reach the start of an
                 # activity in one episode instead of one step per visit.

@@ -24,13 +24,17 @@ __all__ = [
     "LEAVE",
     "N_TH_ACTIONS",
     "SET_TH",
+    "ChoiceDraws",
     "Experience",
     "OccupantTables",
+    "choice_draws",
     "comfort_distance",
     "comfort_target",
+    "drawn_choice",
     "epsilon_greedy",
     "felt_comfort_tables",
     "first_argmax",
+    "frozen",
     "initial_tables",
     "learn",
 ]
@@ -186,23 +190,47 @@ def initial_tables(
     )
 
 
+class ChoiceDraws(NamedTuple):
+    """The random numbers of one ε-greedy choice (``choice_draws``), drawn ahead of it."""
+
+    explore: jax.Array  # uniform in [0, 1): the choice explores where this is below ε
+    noise: jax.Array  # (…, n_actions) Gumbel noise: a uniform pick among the candidates
+
+
+def choice_draws(key, n_actions: int) -> ChoiceDraws:
+    """What ``epsilon_greedy(key, …)`` draws for ``n_actions`` actions. Nothing in it depends on
+    the Q-values, so a whole episode's draws can be made before it, in one batch (``vmap`` over
+    the steps' keys gives the same numbers)."""
+    key_explore, key_pick = jax.random.split(key)
+    return ChoiceDraws(jax.random.uniform(key_explore), jax.random.gumbel(key_pick, (n_actions,)))
+
+
+def frozen(epsilon) -> bool:
+    """Whether ``epsilon`` is the Python number 0: a frozen occupant, whose choices draw nothing."""
+    return isinstance(epsilon, int | float) and epsilon == 0
+
+
 def epsilon_greedy(key, q, epsilon, allowed=None):
     """ε-greedy over the allowed actions; ties among the best are broken uniformly at random.
 
     With ``epsilon`` the Python number 0 (a frozen occupant) the choice is the plain argmax, ties
     going to the lowest index: no random numbers are drawn, which keeps frozen rollouts fast.
     """
+    draws = None if frozen(epsilon) else choice_draws(key, q.shape[-1])
+    return drawn_choice(draws, q, epsilon, allowed)
+
+
+def drawn_choice(draws: ChoiceDraws | None, q, epsilon, allowed=None):
+    """``epsilon_greedy`` with its random numbers drawn ahead (``choice_draws``); ``draws`` is not
+    read (and may be None) when ``epsilon`` is the Python number 0."""
     allowed = jnp.ones(q.shape, bool) if allowed is None else allowed
     masked = jnp.where(allowed, q, -jnp.inf)
-    if isinstance(epsilon, int | float) and epsilon == 0:
+    if frozen(epsilon):
         return jnp.argmax(masked)  # first_argmax gained nothing here (one home: slower)
-    key_explore, key_pick = jax.random.split(key)
     best = allowed & (masked == masked.max())
-    explore = jax.random.uniform(key_explore) < epsilon
-    candidates = jnp.where(explore, allowed, best)
+    candidates = jnp.where(draws.explore < epsilon, allowed, best)
     # jax.random.categorical's Gumbel-max draw over the candidates, its argmax as first_argmax
-    noise = jax.random.gumbel(key_pick, q.shape)
-    return first_argmax(noise + jnp.where(candidates, 0.0, -jnp.inf))
+    return first_argmax(draws.noise + jnp.where(candidates, 0.0, -jnp.inf))
 
 
 def first_argmax(values) -> jax.Array:

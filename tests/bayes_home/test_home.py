@@ -12,7 +12,14 @@ import pytest
 
 from bayes_home.comfort import pmv_grid, pmv_ppd
 from bayes_home.config import HomeConfig, OccupantSpec, TrainingConfig
-from bayes_home.home import OCCUPANT_ACTIONS, SHS_ACTIONS, SHS_NONE, home_params, make_home
+from bayes_home.home import (
+    OCCUPANT_ACTIONS,
+    SHS_ACTIONS,
+    SHS_NONE,
+    home_params,
+    make_home,
+    step_draws,
+)
 from bayes_home.policy import Experience, OccupantTables, initial_tables
 from bayes_home.schedules import leave_costs
 
@@ -197,6 +204,24 @@ def test_an_occupant_that_skips_clamped_buttons_never_presses_one(rule):
     assert not np.any(record.occupant_action[at_top] == OCCUPANT_ACTIONS.index("incT"))
 
 
+def test_an_episodes_draws_made_at_once_are_each_steps_own():
+    # Training makes every step's draws before the episode (vmapped over the steps' keys); each
+    # must be what the step alone draws from its key, bit for bit.
+    keys = jax.random.split(jax.random.key(3), 140)
+    together = jax.jit(jax.vmap(lambda key: step_draws(key, 0.2)))(keys)
+    alone = jax.jit(lambda key: step_draws(key, 0.2))
+    for step in (0, 1, 77, 139):
+        for batched, single in zip(
+            jax.tree.leaves(together), jax.tree.leaves(alone(keys[step])), strict=True
+        ):
+            np.testing.assert_array_equal(batched[step], single)
+
+
+def test_a_frozen_occupant_draws_nothing():
+    assert jax.tree.leaves(step_draws(jax.random.key(0), 0.0)) == []
+    assert jax.tree.leaves(step_draws(None, 0)) == []
+
+
 @pytest.mark.parametrize(("rule", "presses_clamped"), [("frozen", True), ("always", False)])
 def test_a_learning_occupant_skips_clamped_buttons_only_when_always(rule, presses_clamped):
     home = dataclasses.replace(HOME, skip_clamped_buttons=rule)
@@ -204,7 +229,7 @@ def test_a_learning_occupant_skips_clamped_buttons_only_when_always(rule, presse
     env = make_home(home)
     _, state = env.reset(jax.random.key(0), params, 0)
     state = state._replace(temperature_index=jnp.int32(home.grid.n_temperatures - 1))
-    _, _, record, _ = env.transition(jax.random.key(1), state, SHS_NONE, params, 0.0, 0.1, True)
+    _, _, record, _ = env.transition(step_draws(None, 0.0), state, SHS_NONE, params, 0.0, 0.1, True)
     assert (int(record.occupant_action) == OCCUPANT_ACTIONS.index("incT")) == presses_clamped
 
 
@@ -236,7 +261,7 @@ def test_learning_on_a_padding_step_changes_no_table():
     assert bool(finished.done)
     learning_step = jax.jit(functools.partial(make_home(HOME, TRAINING).transition, learning=True))
     new_state, new_tables, record, experience = learning_step(
-        jax.random.key(1), finished, INC_T, params, 0.5, 0.3
+        step_draws(jax.random.key(1), 0.5), finished, INC_T, params, 0.5, 0.3
     )
     assert not bool(experience.live) and not bool(record.active)
     for before, after in zip(tables, new_tables, strict=True):
