@@ -255,7 +255,8 @@ class StepDraws(NamedTuple):
 def step_draws(key, epsilon) -> StepDraws:
     """What one step draws from its key; nothing for a frozen occupant (``epsilon`` the Python
     number 0). No draw depends on the state, so training makes a whole episode's at once, before
-    its steps: one batch that XLA vectorises (inside the step it ran as 14 small loops)."""
+    its steps: one batch of threefry hashes, which XLA vectorises when they are written out
+    (``bayes_home.threefry``; inside the step they ran as 14 small calls)."""
     if frozen(epsilon):
         return StepDraws(None, None, None)
     key_activity, key_setting, key_root = jax.random.split(key, 3)
