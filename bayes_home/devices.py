@@ -246,10 +246,17 @@ def time_sharded_rollout(homes: int, repeats: int) -> float:
     return statistics.median(times)
 
 
-def device_speedup(homes: int = 2048, repeats: int = 3, counts: Sequence[int] = (1, 2)) -> dict:
-    """Seconds of ``time_sharded_rollout(homes, repeats)`` in a fresh process per forced host
-    device count (``XLA_FLAGS=--xla_force_host_platform_device_count``), and the speed-up of
-    each count over the first: ``{"homes", "seconds": {count: s}, "speedup": {count: ×}}``."""
+def device_speedup(
+    homes: int = 2048,
+    repeats: int = 3,
+    counts: Sequence[int] = (1, 2),
+    benchmark: str = "bayes_home.devices:time_sharded_rollout",
+) -> dict:
+    """Seconds of ``benchmark(homes, repeats)`` (``"module:function"``, returning seconds;
+    default ``time_sharded_rollout``) in a fresh process per forced host device count
+    (``XLA_FLAGS=--xla_force_host_platform_device_count``), and the speed-up of each count over
+    the first: ``{"homes", "seconds": {count: s}, "speedup": {count: ×}}``."""
+    module, function = benchmark.split(":")
     seconds = {}
     for count in counts:
         flags = os.environ.get("XLA_FLAGS", "")
@@ -258,9 +265,9 @@ def device_speedup(homes: int = 2048, repeats: int = 3, counts: Sequence[int] = 
             "XLA_FLAGS": f"{flags} --xla_force_host_platform_device_count={count}".strip(),
         }
         code = (
-            "import jax, sys; from bayes_home.devices import time_sharded_rollout; "
+            f"import jax, sys; from {module} import {function}; "
             f"assert len(jax.devices()) == {count}, jax.devices(); "
-            f"print(time_sharded_rollout({homes}, {repeats}))"
+            f"print({function}({homes}, {repeats}))"
         )
         done = subprocess.run(
             [sys.executable, "-c", code], env=environment, capture_output=True, text=True

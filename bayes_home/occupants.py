@@ -16,7 +16,7 @@ import io
 import json
 import zipfile
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
@@ -40,20 +40,25 @@ from inference.files import atomic_write
 
 __all__ = [
     "EpisodeMetrics",
+    "Learners",
     "TrainedOccupants",
     "cached_occupants",
     "episode_metrics",
+    "join_learners",
     "load_occupants",
     "make_batched_rollout",
     "make_rollout",
     "learner_tables",
     "make_train_chunk",
     "occupant_tables",
+    "one_learner_per_call",
     "run_frozen",
     "save_occupants",
     "config_differences",
     "schedule",
+    "split_learners",
     "stored_or_trained",
+    "train_chunk_of_each",
     "train_occupants",
     "training_disturbance",
 ]
@@ -207,10 +212,85 @@ def training_disturbance(key, rate: float):
     return key, jnp.where(jax.random.uniform(key_push) < rate, button, SHS_NONE)
 
 
+class Learners(NamedTuple):
+    """Learners as the training chunk takes them, in one or more groups (``split_learners``)."""
+
+    keys: jax.Array  # (n, C) keys of the chunks to come
+    tables: OccupantTables  # in ``learner_tables`` layout
+    pmv: jax.Array  # (n, C, 3, nT, nH)
+    penalty: jax.Array
+
+
+def one_learner_per_call() -> bool:
+    """Whether training calls the compiled chunk once per learner (on the CPU) rather than once
+    for all of them, vmapped (on accelerators). A learner's result is bit for bit the same either
+    way. On the CPU one learner alone compiles to one small program, which ran a learner-step in
+    417–580 ns against 583–818 for 1024 vmapped learners (README "Benchmarks")."""
+    return jax.default_backend() == "cpu"
+
+
+def split_learners(
+    learners: Learners, one_per_call: bool, devices: Sequence[jax.Device] = ()
+) -> list[Learners]:
+    """The groups of learners that each chunk call trains: all in one, or one each (row-major
+    over occupants, then clothing levels); with ``devices``, group j is placed on device
+    j mod len(devices) (its chunks then run there, beside the other devices' groups)."""
+    if not one_per_call:
+        groups = [learners]
+    else:
+        n, n_levels = learners.keys.shape[:2]
+        groups = [
+            jax.tree.map(lambda leaf, i=i, c=c: leaf[i : i + 1, c : c + 1], learners)
+            for i in range(n)
+            for c in range(n_levels)
+        ]
+    if devices:
+        groups = [
+            jax.device_put(group, devices[j % len(devices)]) for j, group in enumerate(groups)
+        ]
+    return groups
+
+
+def join_learners(groups: list, lead: tuple[int, int]):
+    """The inverse of ``split_learners`` for any tree of (n, C, …) leaves (tables, metrics)."""
+    if len(groups) == 1:
+        return groups[0]
+    n, n_levels = lead
+    rows = [
+        jax.tree.map(
+            lambda *parts: jnp.concatenate(parts, 1), *groups[i * n_levels : (i + 1) * n_levels]
+        )
+        for i in range(n)
+    ]
+    return jax.tree.map(lambda *parts: jnp.concatenate(parts, 0), *rows)
+
+
+_split_keys = jax.jit(jax.vmap(jax.vmap(lambda key: tuple(jax.random.split(key)))))
+
+
+def train_chunk_of_each(
+    chunk: Callable, groups: list[Learners], params: HomeParams, first_episode: int
+) -> tuple[list[Learners], list[EpisodeMetrics]]:
+    """One chunk of episodes for every group (each call queued without waiting: JAX runs them
+    in turn on each device); the groups' tables are donated and replaced."""
+    trained, metrics, placed = [], [], {}
+    for group in groups:
+        device = next(iter(group.pmv.devices()))
+        if device not in placed:  # the schedules, on the group's device
+            placed[device] = jax.device_put(params._replace(tables=None), device)
+        keys, chunk_keys = _split_keys(group.keys)
+        local = placed[device]._replace(pmv=group.pmv, penalty=group.penalty)
+        tables, group_metrics = chunk(chunk_keys, group.tables, local, first_episode)
+        trained.append(group._replace(keys=keys, tables=tables))
+        metrics.append(group_metrics)
+    return trained, metrics
+
+
 def train_occupants(
     seed: int, config: SimulationConfig, progress: Callable[[int], None] | None = None
 ) -> TrainedOccupants:
-    """Train every occupant of ``config`` alone in the home, one learner per clothing level.
+    """Train every occupant of ``config`` alone in the home, one learner per clothing level
+    (``one_learner_per_call`` says how the learners are batched; the result is the same).
 
     ``progress`` is called with the number of episodes finished after each compiled chunk.
     Episodes beyond the last whole chunk are run as one more chunk and their metrics cut off.
@@ -219,20 +299,20 @@ def train_occupants(
     params = home_params(config.occupants, config.home, training=training)
     lead = params.pmv.shape[:2]
     chunk = make_train_chunk(config)
-    tables = learner_tables(params.tables)
     keys = jax.random.split(jax.random.key(seed), lead[0] * lead[1]).reshape(lead)
-    split = jax.vmap(jax.vmap(lambda k: tuple(jax.random.split(k))))
+    learners = Learners(keys, learner_tables(params.tables), params.pmv, params.penalty)
+    groups = split_learners(learners, one_learner_per_call())
     metrics, done = [], 0
     while done < training.episodes:
-        keys, chunk_keys = split(keys)
-        tables, chunk_metrics = chunk(chunk_keys, tables, params, done)
-        metrics.append(chunk_metrics)
+        groups, chunk_metrics = train_chunk_of_each(chunk, groups, params, done)
+        metrics.append(join_learners(chunk_metrics, lead))
         done += training.chunk_episodes
         if progress is not None:
             progress(min(done, training.episodes))
     curves = jax.tree.map(
         lambda *parts: jnp.concatenate(parts, axis=-1)[..., : training.episodes], *metrics
     )
+    tables = join_learners([group.tables for group in groups], lead)
     return TrainedOccupants(
         config=config, seed=seed, tables=occupant_tables(tables), training_metrics=curves
     )

@@ -10,16 +10,22 @@ import argparse
 import json
 import statistics
 import time
+from collections.abc import Sequence
+
+# device_speedup's benchmark for training: this module's function, in a fresh process per count
+TRAINING_OVER_DEVICES = "bayes_home.cli.bench:training_seconds_over_devices"
 
 DESCRIPTION = """\
 Print throughput figures measured on this machine:
-  - occupant training episodes per second (independent learners, vmapped), for 1, 64, 1024 homes;
+  - occupant training episodes per second (independent learners: on the CPU one compiled call
+    per learner, as train_occupants runs them), for 1, 64, 1024 homes;
   - frozen-occupant episodes per second (no SHS, vmapped homes), for 1, 64, 1024 homes;
   - for both, nanoseconds per live home-step, beside a plain NumPy loop of the same step on one
     home (the reference for what one core does);
   - belief-filter updates per second, vmapped over 10,000 homes, continuous and grid readings;
   - the frozen run of the largest --homes sharded over 1 and over 2 forced host devices (a fresh
-    process each) and the speed-up (bayes_home.devices.device_speedup);
+    process each) and the speed-up (bayes_home.devices.device_speedup); likewise the training
+    of that many learners, one call per learner, spread over the devices;
   - the home as an RL environment, steps per second: the Gymnasium environment (one home), the
     vector environment and the functional API in one compiled scan, for each --homes.
 Compile time is reported apart from run time. Medians over --repeats runs.
@@ -110,31 +116,53 @@ def _one_outfit_learners(homes: int):
     return config, params, tables
 
 
-def training_throughput(homes: int, repeats: int) -> dict:
-    """Occupant training with ``homes`` learners at once: episodes/s, ns per home-step."""
+def training_throughput(
+    homes: int, repeats: int, one_per_call: bool | None = None, devices: Sequence = ()
+) -> dict:
+    """Occupant training with ``homes`` learners, batched as ``train_occupants`` batches them
+    (``one_per_call`` None: ``one_learner_per_call()``), their groups spread over ``devices``
+    (none: the default device): episodes/s, ns per home-step."""
     import jax
 
-    from bayes_home.occupants import learner_tables, make_train_chunk
+    from bayes_home.occupants import (
+        Learners,
+        learner_tables,
+        make_train_chunk,
+        one_learner_per_call,
+        split_learners,
+        train_chunk_of_each,
+    )
 
+    one_per_call = one_learner_per_call() if one_per_call is None else one_per_call
     config, params, tables = _one_outfit_learners(homes)
     chunk = make_train_chunk(config)
-    tables = learner_tables(tables)
     keys = jax.random.split(jax.random.key(0), homes).reshape(homes, 1)
+    learners = Learners(keys, learner_tables(tables), params.pmv, params.penalty)
+    state = {"groups": split_learners(learners, one_per_call, devices)}
     episodes = config.training.chunk_episodes
-    state = {"tables": tables}
 
-    def train():  # the chunk donates its tables: each call trains on from the last one's
-        state["tables"], metrics = chunk(keys, state["tables"], params, 0)
-        state["length"] = metrics.length
-        return metrics.reward
+    def train():  # each call trains every learner on from the last call's tables
+        state["groups"], state["metrics"] = train_chunk_of_each(chunk, state["groups"], params, 0)
+        return [group.reward for group in state["metrics"]]
 
     compile_s, run_s = _timed(train, repeats)
+    live_steps = sum(int(group.length.sum()) for group in state["metrics"])
     return {
         "homes": homes,
+        "one_per_call": one_per_call,
         "compile_s": compile_s,
+        "run_s": run_s,
         "episodes_per_s": homes * episodes / run_s,
-        "ns_per_home_step": _live_step_ns(run_s, state["length"].sum()),
+        "ns_per_home_step": _live_step_ns(run_s, live_steps),
     }
+
+
+def training_seconds_over_devices(homes: int, repeats: int) -> float:
+    """Median seconds of one training chunk of ``homes`` learners, one per call, spread over
+    every device (``device_speedup``'s benchmark for training)."""
+    import jax
+
+    return training_throughput(homes, repeats, one_per_call=True, devices=jax.devices())["run_s"]
 
 
 def _numpy_reference(repeats: int, episodes: int = 20) -> dict:
@@ -246,6 +274,10 @@ def run(args: argparse.Namespace) -> int:
         from bayes_home.devices import device_speedup
 
         results["devices"] = device_speedup(max(args.homes), args.repeats)
+        if not args.skip_training:
+            results["training_devices"] = device_speedup(
+                max(args.homes), args.repeats, benchmark=TRAINING_OVER_DEVICES
+            )
     if not args.skip_envs:
         from bayes_home.envs.throughput import environment_throughput
 
@@ -260,7 +292,7 @@ def run(args: argparse.Namespace) -> int:
                 args.homes[0])  # fmt: skip
     if results["training"]:
         _print_rows(
-            "occupant training (independent learners, vmapped; steps include the backward replay)",
+            "occupant training (independent learners; steps include the backward replay)",
             results["training"],
             args.homes[0],
         )
@@ -280,6 +312,20 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"sharded frozen run of {row['homes']:,} homes: "
             + ", ".join(f"{n} host device(s) {s:.3f} s" for n, s in row["seconds"].items())
+            + f"; speed-up ×{row['speedup'][2]:.2f} with 2"
+        )
+    if "training_devices" in results:
+        from bayes_home.config import TrainingConfig
+
+        row = results["training_devices"]
+        episodes = row["homes"] * TrainingConfig().chunk_episodes
+        print(
+            f"occupant training of {row['homes']:,} learners, one per call spread over the "
+            "devices: "
+            + ", ".join(
+                f"{n} host device(s) {episodes / s:,.0f} episodes/s"
+                for n, s in row["seconds"].items()
+            )
             + f"; speed-up ×{row['speedup'][2]:.2f} with 2"
         )
     for kind, rows in results.get("environments", {}).items():

@@ -1,7 +1,8 @@
 """Batches spread over devices: one device calls the function as it is; two forced host devices
 (a subprocess, ``XLA_FLAGS`` set before JAX starts) give the one-device results bit for bit, for
-occupant training (a seed per device), ``simulate`` (homes) and the POSHS protocol (seeds), with
-batches that need padding; two processes joined by JAX's distributed runtime give one's."""
+occupant training (a seed per device; learners one per call, spread), ``simulate`` (homes) and
+the POSHS protocol (seeds), with batches that need padding; two processes joined by JAX's
+distributed runtime give one's."""
 
 import os
 import socket
@@ -26,7 +27,16 @@ from bayes_home.devices import (
     padded_size,
     shard_batch,
 )
-from bayes_home.occupants import save_occupants, train_occupants
+from bayes_home.home import home_params
+from bayes_home.occupants import (
+    Learners,
+    learner_tables,
+    make_train_chunk,
+    save_occupants,
+    split_learners,
+    train_chunk_of_each,
+    train_occupants,
+)
 from bayes_home.poshs import run_poshs
 from bayes_home.simulation import simulate_chunks
 from experiments.exp_a import ExpAConfig
@@ -50,6 +60,9 @@ def compute(trained) -> dict[str, np.ndarray]:
     for seed, run in zip(TRAINING_SEEDS, runs, strict=True):
         for name, values in run.tables._asdict().items():
             arrays[f"training_{seed}_{name}"] = np.asarray(values)
+    for j, group in enumerate(spread_learners(trained.config)):
+        for name, values in group.tables._asdict().items():
+            arrays[f"spread_{j}_{name}"] = np.asarray(values)
     for first, records in simulate_chunks(trained, EPISODES, SEED, chunk=CHUNK):
         for name, values in records._asdict().items():
             arrays[f"simulate_{first}_{name}"] = np.asarray(values)
@@ -66,6 +79,21 @@ def compute(trained) -> dict[str, np.ndarray]:
     for i, leaf in enumerate(jax.tree.leaves(result)):
         arrays[f"poshs_{i}"] = np.asarray(leaf)
     return arrays
+
+
+def spread_learners(config) -> list[Learners]:
+    """One training chunk of ``config``'s learners, one call each, spread over every device (as
+    ``bench`` measures training over host devices); asserts that every device got learners."""
+    params = home_params(config.occupants, config.home, training=config.training)
+    lead = params.pmv.shape[:2]
+    keys = jax.random.split(jax.random.key(SEED), lead[0] * lead[1]).reshape(lead)
+    learners = Learners(keys, learner_tables(params.tables), params.pmv, params.penalty)
+    groups = split_learners(learners, one_per_call=True, devices=jax.devices())
+    groups, _ = train_chunk_of_each(make_train_chunk(config), groups, params, 0)
+    assert {device for group in groups for device in group.tables.root.devices()} == set(
+        jax.devices()
+    )
+    return groups
 
 
 _TWO_DEVICE_SCRIPT = textwrap.dedent(

@@ -5,6 +5,9 @@ save/load."""
 import dataclasses
 import io
 import math
+import os
+import subprocess
+import sys
 
 import jax
 import numpy as np
@@ -13,13 +16,16 @@ import pytest
 from bayes_home.config import N_ACTIVITIES, OccupantSpec, SimulationConfig, TrainingConfig
 from bayes_home.home import SHS_NONE, StepRecord, home_params
 from bayes_home.occupants import (
+    Learners,
     cached_occupants,
     episode_metrics,
+    join_learners,
     learner_tables,
     load_occupants,
     make_train_chunk,
     save_occupants,
     schedule,
+    split_learners,
     train_occupants,
     training_disturbance,
 )
@@ -154,6 +160,59 @@ def test_learners_trained_together_equal_each_trained_alone():
         )
         for part, other in zip(jax.tree.leaves(alone), jax.tree.leaves(together), strict=True):
             np.testing.assert_array_equal(part, other[index], err_msg=str(index))
+
+
+_BOTH_WAYS = """
+import sys
+import numpy as np
+import jax
+import bayes_home.occupants as occupants
+from bayes_home.compilation_cache import use_for_jax
+from bayes_home.config import OccupantSpec, SimulationConfig, TrainingConfig
+
+use_for_jax(prune_first=False)  # the suite's cache: a warm run compiles nothing here
+
+config = SimulationConfig(
+    occupants=(OccupantSpec.paper("b"), OccupantSpec.paper("d", band=0.5)),
+    training=TrainingConfig(episodes=5, chunk_episodes=3),
+)
+assert occupants.one_learner_per_call()  # on the CPU
+one_by_one = jax.tree.leaves(occupants.train_occupants(2, config))
+occupants.one_learner_per_call = lambda: False
+together = jax.tree.leaves(occupants.train_occupants(2, config))
+for mine, theirs in zip(one_by_one, together, strict=True):
+    np.testing.assert_array_equal(mine, theirs)
+"""
+
+
+def test_training_one_learner_per_call_equals_all_in_one_call():
+    # train_occupants calls the chunk once per learner on the CPU; vmapped all at once (what it
+    # does on accelerators) must give the same tables and curves, bit for bit: 2 occupants × 3
+    # outfits over 2 chunks, the second cut short. In a subprocess at XLA's default optimisation,
+    # as the command runs: under the suite's --xla_backend_optimization_level=0 the two programs
+    # round 2 of these 1.2 million entries differently (one fused multiply-add the other lacks).
+    unoptimised = "--xla_backend_optimization_level=0"
+    flags = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split() if f != unoptimised)
+    run = subprocess.run(
+        [sys.executable, "-c", _BOTH_WAYS],
+        env={**os.environ, "XLA_FLAGS": flags},
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+
+
+def test_split_learners_then_join_gives_them_back():
+    lead = (3, 2)
+    values = np.arange(6 * 4).reshape(*lead, 4)
+    learners = Learners(values, values + 1, values + 2, values + 3)
+    groups = split_learners(learners, one_per_call=True)
+    assert len(groups) == 6 and groups[1].keys.shape == (1, 1, 4)
+    np.testing.assert_array_equal(groups[1].keys[0, 0], values[0, 1])  # occupants, then outfits
+    joined = join_learners(groups, lead)
+    for got, expected in zip(joined, learners, strict=True):
+        np.testing.assert_array_equal(got, expected)
+    assert split_learners(learners, one_per_call=False) == [learners]
 
 
 def test_same_seed_same_occupants_and_log(small_config, small_trained):
