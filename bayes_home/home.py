@@ -261,9 +261,9 @@ def step_draws(key, epsilon) -> StepDraws:
         return StepDraws(None, None, None)
     key_activity, key_setting, key_root = jax.random.split(key, 3)
     return StepDraws(
-        choice_draws(key_activity, len(ACTIVITY_ACTIONS)),
-        choice_draws(key_setting, N_TH_ACTIONS),
-        choice_draws(key_root, N_ACTIVITIES),
+        choice_draws(key_activity, len(ACTIVITY_ACTIONS), epsilon),
+        choice_draws(key_setting, N_TH_ACTIONS, epsilon),
+        choice_draws(key_root, N_ACTIVITIES, epsilon),
     )
 
 
@@ -297,7 +297,7 @@ def _reset(home: HomeConfig, key, params: HomeParams, occupant, epsilon=0.0, clo
         t_index, h_index = (jnp.int32(index) for index in grid.reset_index)
     progress = jnp.zeros(N_ACTIVITIES, jnp.int32)
     occupant = jnp.asarray(occupant, jnp.int32)
-    draws = None if frozen(epsilon) else choice_draws(key_root, N_ACTIVITIES)
+    draws = choice_draws(key_root, N_ACTIVITIES, epsilon)
     activity = _choose_activity(draws, params.tables, occupant, clothing, progress, epsilon)
     state = HomeState(
         occupant=occupant,

@@ -48,6 +48,7 @@ __all__ = [
     "load_occupants",
     "make_batched_rollout",
     "make_rollout",
+    "learner_groups",
     "learner_tables",
     "make_train_chunk",
     "occupant_tables",
@@ -265,6 +266,22 @@ def join_learners(groups: list, lead: tuple[int, int]):
     return jax.tree.map(lambda *parts: jnp.concatenate(parts, 0), *rows)
 
 
+def learner_groups(
+    seed: int,
+    params: HomeParams,
+    one_per_call: bool | None = None,
+    devices: Sequence[jax.Device] = (),
+) -> list[Learners]:
+    """Every (occupant, clothing level) learner of ``params`` at the start of training, with
+    its keys from ``seed``, in the groups of ``split_learners`` (``one_per_call`` None:
+    ``one_learner_per_call()``)."""
+    lead = params.pmv.shape[:2]
+    keys = jax.random.split(jax.random.key(seed), lead[0] * lead[1]).reshape(lead)
+    learners = Learners(keys, learner_tables(params.tables), params.pmv, params.penalty)
+    one_per_call = one_learner_per_call() if one_per_call is None else one_per_call
+    return split_learners(learners, one_per_call, devices)
+
+
 _split_keys = jax.jit(jax.vmap(jax.vmap(lambda key: tuple(jax.random.split(key)))))
 
 
@@ -273,11 +290,12 @@ def train_chunk_of_each(
 ) -> tuple[list[Learners], list[EpisodeMetrics]]:
     """One chunk of episodes for every group (each call queued without waiting: JAX runs them
     in turn on each device); the groups' tables are donated and replaced."""
+    schedules = params._replace(tables=None, pmv=None, penalty=None)  # the groups bring theirs
     trained, metrics, placed = [], [], {}
     for group in groups:
         device = next(iter(group.pmv.devices()))
-        if device not in placed:  # the schedules, on the group's device
-            placed[device] = jax.device_put(params._replace(tables=None), device)
+        if device not in placed:
+            placed[device] = jax.device_put(schedules, device)
         keys, chunk_keys = _split_keys(group.keys)
         local = placed[device]._replace(pmv=group.pmv, penalty=group.penalty)
         tables, group_metrics = chunk(chunk_keys, group.tables, local, first_episode)
@@ -299,18 +317,22 @@ def train_occupants(
     params = home_params(config.occupants, config.home, training=training)
     lead = params.pmv.shape[:2]
     chunk = make_train_chunk(config)
-    keys = jax.random.split(jax.random.key(seed), lead[0] * lead[1]).reshape(lead)
-    learners = Learners(keys, learner_tables(params.tables), params.pmv, params.penalty)
-    groups = split_learners(learners, one_learner_per_call())
-    metrics, done = [], 0
+    groups = learner_groups(seed, params)
+    metrics, done = [], 0  # metrics: per chunk, per group
     while done < training.episodes:
         groups, chunk_metrics = train_chunk_of_each(chunk, groups, params, done)
-        metrics.append(join_learners(chunk_metrics, lead))
+        metrics.append(chunk_metrics)
         done += training.chunk_episodes
         if progress is not None:
             progress(min(done, training.episodes))
-    curves = jax.tree.map(
-        lambda *parts: jnp.concatenate(parts, axis=-1)[..., : training.episodes], *metrics
+    curves = join_learners(
+        [
+            jax.tree.map(
+                lambda *parts: jnp.concatenate(parts, axis=-1)[..., : training.episodes], *chunks
+            )
+            for chunks in zip(*metrics, strict=True)
+        ],
+        lead,
     )
     tables = join_learners([group.tables for group in groups], lead)
     return TrainedOccupants(

@@ -197,10 +197,13 @@ class ChoiceDraws(NamedTuple):
     noise: jax.Array  # (…, n_actions) Gumbel noise: a uniform pick among the candidates
 
 
-def choice_draws(key, n_actions: int) -> ChoiceDraws:
-    """What ``epsilon_greedy(key, …)`` draws for ``n_actions`` actions. Nothing in it depends on
-    the Q-values, so a whole episode's draws can be made before it, in one batch (``vmap`` over
-    the steps' keys gives the same numbers)."""
+def choice_draws(key, n_actions: int, epsilon) -> ChoiceDraws | None:
+    """What ``epsilon_greedy(key, …, epsilon)`` draws for ``n_actions`` actions: None for a
+    frozen occupant (``frozen(epsilon)``). Nothing in it depends on the Q-values, so a whole
+    episode's draws can be made before it, in one batch (``vmap`` over the steps' keys gives the
+    same numbers)."""
+    if frozen(epsilon):
+        return None
     key_explore, key_pick = jax.random.split(key)
     return ChoiceDraws(jax.random.uniform(key_explore), jax.random.gumbel(key_pick, (n_actions,)))
 
@@ -216,8 +219,7 @@ def epsilon_greedy(key, q, epsilon, allowed=None):
     With ``epsilon`` the Python number 0 (a frozen occupant) the choice is the plain argmax, ties
     going to the lowest index: no random numbers are drawn, which keeps frozen rollouts fast.
     """
-    draws = None if frozen(epsilon) else choice_draws(key, q.shape[-1])
-    return drawn_choice(draws, q, epsilon, allowed)
+    return drawn_choice(choice_draws(key, q.shape[-1], epsilon), q, epsilon, allowed)
 
 
 def drawn_choice(draws: ChoiceDraws | None, q, epsilon, allowed=None):

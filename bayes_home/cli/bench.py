@@ -122,23 +122,18 @@ def training_throughput(
     """Occupant training with ``homes`` learners, batched as ``train_occupants`` batches them
     (``one_per_call`` None: ``one_learner_per_call()``), their groups spread over ``devices``
     (none: the default device): episodes/s, ns per home-step."""
-    import jax
-
     from bayes_home.occupants import (
-        Learners,
-        learner_tables,
+        learner_groups,
         make_train_chunk,
         one_learner_per_call,
-        split_learners,
         train_chunk_of_each,
     )
 
     one_per_call = one_learner_per_call() if one_per_call is None else one_per_call
     config, params, tables = _one_outfit_learners(homes)
     chunk = make_train_chunk(config)
-    keys = jax.random.split(jax.random.key(0), homes).reshape(homes, 1)
-    learners = Learners(keys, learner_tables(tables), params.pmv, params.penalty)
-    state = {"groups": split_learners(learners, one_per_call, devices)}
+    params = params._replace(tables=tables)
+    state = {"groups": learner_groups(0, params, one_per_call, devices)}
     episodes = config.training.chunk_episodes
 
     def train():  # each call trains every learner on from the last call's tables
@@ -152,6 +147,7 @@ def training_throughput(
         "one_per_call": one_per_call,
         "compile_s": compile_s,
         "run_s": run_s,
+        "episodes": episodes,
         "episodes_per_s": homes * episodes / run_s,
         "ns_per_home_step": _live_step_ns(run_s, live_steps),
     }
@@ -275,9 +271,10 @@ def run(args: argparse.Namespace) -> int:
 
         results["devices"] = device_speedup(max(args.homes), args.repeats)
         if not args.skip_training:
-            results["training_devices"] = device_speedup(
-                max(args.homes), args.repeats, benchmark=TRAINING_OVER_DEVICES
-            )
+            row = device_speedup(max(args.homes), args.repeats, benchmark=TRAINING_OVER_DEVICES)
+            episodes = row["homes"] * results["training"][-1]["episodes"]  # per learner: one chunk
+            row["episodes_per_s"] = {n: episodes / s for n, s in row["seconds"].items()}
+            results["training_devices"] = row
     if not args.skip_envs:
         from bayes_home.envs.throughput import environment_throughput
 
@@ -315,16 +312,13 @@ def run(args: argparse.Namespace) -> int:
             + f"; speed-up ×{row['speedup'][2]:.2f} with 2"
         )
     if "training_devices" in results:
-        from bayes_home.config import TrainingConfig
-
         row = results["training_devices"]
-        episodes = row["homes"] * TrainingConfig().chunk_episodes
         print(
             f"occupant training of {row['homes']:,} learners, one per call spread over the "
             "devices: "
             + ", ".join(
-                f"{n} host device(s) {episodes / s:,.0f} episodes/s"
-                for n, s in row["seconds"].items()
+                f"{n} host device(s) {rate:,.0f} episodes/s"
+                for n, rate in row["episodes_per_s"].items()
             )
             + f"; speed-up ×{row['speedup'][2]:.2f} with 2"
         )

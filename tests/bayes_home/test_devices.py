@@ -30,10 +30,9 @@ from bayes_home.devices import (
 from bayes_home.home import home_params
 from bayes_home.occupants import (
     Learners,
-    learner_tables,
+    learner_groups,
     make_train_chunk,
     save_occupants,
-    split_learners,
     train_chunk_of_each,
     train_occupants,
 )
@@ -85,10 +84,7 @@ def spread_learners(config) -> list[Learners]:
     """One training chunk of ``config``'s learners, one call each, spread over every device (as
     ``bench`` measures training over host devices); asserts that every device got learners."""
     params = home_params(config.occupants, config.home, training=config.training)
-    lead = params.pmv.shape[:2]
-    keys = jax.random.split(jax.random.key(SEED), lead[0] * lead[1]).reshape(lead)
-    learners = Learners(keys, learner_tables(params.tables), params.pmv, params.penalty)
-    groups = split_learners(learners, one_per_call=True, devices=jax.devices())
+    groups = learner_groups(SEED, params, one_per_call=True, devices=jax.devices())
     groups, _ = train_chunk_of_each(make_train_chunk(config), groups, params, 0)
     assert {device for group in groups for device in group.tables.root.devices()} == set(
         jax.devices()

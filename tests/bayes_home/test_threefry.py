@@ -42,8 +42,16 @@ def draws(n_keys: int = 300) -> dict[str, np.ndarray]:
     return {name: np.asarray(value) for name, value in arrays.items()}
 
 
+def threefry_loops() -> bool:
+    """Whether a compiled threefry draw holds a loop (JAX's own CPU lowering) or not (written
+    out)."""
+    draw = jax.jit(lambda key: jax.random.bits(key, (8,)))
+    return "while" in draw.lower(jax.random.key(0)).compile().as_text()
+
+
 def test_the_lowering_applies_on_import():
     assert UNROLLED_THREEFRY is True
+    assert not threefry_loops()
 
 
 @pytest.mark.parametrize(
@@ -67,9 +75,9 @@ def test_the_draws_are_the_bits_of_jaxs_own_lowering(tmp_path):
         sys.path.insert(0, {str(ROOT)!r})
         import numpy as np
         from bayes_home.home import UNROLLED_THREEFRY
-        from tests.bayes_home.test_threefry import draws
+        from tests.bayes_home.test_threefry import draws, threefry_loops
 
-        assert UNROLLED_THREEFRY is False
+        assert UNROLLED_THREEFRY is False and threefry_loops()
         np.savez(sys.argv[1], **draws())
         """
     )
@@ -85,7 +93,13 @@ def test_the_draws_are_the_bits_of_jaxs_own_lowering(tmp_path):
         np.testing.assert_array_equal(values, looped[name], err_msg=name)
 
 
-@pytest.mark.parametrize("value", ["1", "yes"])
-def test_the_opt_out_keeps_jaxs_lowering(monkeypatch, value):
+@pytest.mark.parametrize(("value", "applied"), [("1", False), ("yes", False), ("0", True)])
+def test_the_opt_out_keeps_jaxs_lowering(monkeypatch, value, applied):
     monkeypatch.setenv(OPT_OUT, value)
+    assert use_unrolled_threefry() is applied  # registering again changes nothing
+
+
+def test_a_jax_without_the_written_out_rule_keeps_its_own(monkeypatch):
+    monkeypatch.delenv(OPT_OUT, raising=False)
+    monkeypatch.setitem(sys.modules, "jax._src.random.threefry2x32", None)  # import fails
     assert use_unrolled_threefry() is False
