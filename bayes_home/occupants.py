@@ -14,9 +14,11 @@ import functools
 import hashlib
 import io
 import json
+import os
 import zipfile
 import zlib
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import NamedTuple
 
@@ -56,6 +58,7 @@ __all__ = [
     "run_frozen",
     "save_occupants",
     "config_differences",
+    "dispatch_threads",
     "schedule",
     "split_learners",
     "stored_or_trained",
@@ -285,23 +288,53 @@ def learner_groups(
 _split_keys = jax.jit(jax.vmap(jax.vmap(lambda key: tuple(jax.random.split(key)))))
 
 
+def dispatch_threads() -> int:
+    """Threads that call the training chunk, one per core this process may use. On the CPU a
+    compiled call runs in the thread that makes it, so one thread keeps one core busy, however
+    many calls it queues (README "Benchmarks")."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # no affinity mask on this system
+        return os.cpu_count() or 1
+
+
 def train_chunk_of_each(
-    chunk: Callable, groups: list[Learners], params: HomeParams, first_episode: int
+    chunk: Callable,
+    groups: list[Learners],
+    params: HomeParams,
+    first_episode: int,
+    threads: int | None = None,
 ) -> tuple[list[Learners], list[EpisodeMetrics]]:
-    """One chunk of episodes for every group (each call queued without waiting: JAX runs them
-    in turn on each device); the groups' tables are donated and replaced."""
+    """One chunk of episodes for every group; the groups' tables are donated and replaced.
+
+    The groups are shared out over ``threads`` threads (None: ``dispatch_threads()``), group j
+    to thread j mod threads, each queuing its groups' calls without waiting. Every group runs
+    the same program on its own arrays, so the result does not depend on the threads."""
     schedules = params._replace(tables=None, pmv=None, penalty=None)  # the groups bring theirs
-    trained, metrics, placed = [], [], {}
-    for group in groups:
-        device = next(iter(group.pmv.devices()))
-        if device not in placed:
-            placed[device] = jax.device_put(schedules, device)
+    devices = {next(iter(group.pmv.devices())) for group in groups}
+    placed = {device: jax.device_put(schedules, device) for device in devices}
+
+    def train(group: Learners) -> tuple[Learners, EpisodeMetrics]:
         keys, chunk_keys = _split_keys(group.keys)
-        local = placed[device]._replace(pmv=group.pmv, penalty=group.penalty)
-        tables, group_metrics = chunk(chunk_keys, group.tables, local, first_episode)
-        trained.append(group._replace(keys=keys, tables=tables))
-        metrics.append(group_metrics)
-    return trained, metrics
+        local = placed[next(iter(group.pmv.devices()))]._replace(
+            pmv=group.pmv, penalty=group.penalty
+        )
+        tables, metrics = chunk(chunk_keys, group.tables, local, first_episode)
+        return group._replace(keys=keys, tables=tables), metrics
+
+    threads = min(dispatch_threads() if threads is None else threads, len(groups))
+    if threads == 1:
+        results = [train(group) for group in groups]
+    else:
+
+        def train_share(k: int) -> list:
+            return [train(group) for group in groups[k::threads]]
+
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            shares = list(pool.map(train_share, range(threads)))
+        results = [shares[j % threads][j // threads] for j in range(len(groups))]
+    trained, metrics = zip(*results, strict=True)
+    return list(trained), list(metrics)
 
 
 def train_occupants(

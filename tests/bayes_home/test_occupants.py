@@ -8,6 +8,7 @@ import math
 import os
 import subprocess
 import sys
+import threading
 
 import jax
 import numpy as np
@@ -18,14 +19,17 @@ from bayes_home.home import SHS_NONE, StepRecord, home_params
 from bayes_home.occupants import (
     Learners,
     cached_occupants,
+    dispatch_threads,
     episode_metrics,
     join_learners,
+    learner_groups,
     learner_tables,
     load_occupants,
     make_train_chunk,
     save_occupants,
     schedule,
     split_learners,
+    train_chunk_of_each,
     train_occupants,
     training_disturbance,
 )
@@ -200,6 +204,41 @@ def test_training_one_learner_per_call_equals_all_in_one_call():
         text=True,
     )
     assert run.returncode == 0, run.stderr[-3000:]
+
+
+def test_learners_called_from_several_threads_equal_one_thread():
+    # train_chunk_of_each shares the groups out over threads (one per core by default); each
+    # group's tables, keys and curves must be those of calling every group in one thread, in
+    # the groups' order: 6 learners over 4 threads (shares of 2, 2, 1, 1).
+    config = SimulationConfig(
+        occupants=(OccupantSpec.paper("a"), OccupantSpec.paper("c", band=0.5)),
+        training=TrainingConfig(episodes=3, chunk_episodes=3),
+    )
+    params = home_params(config.occupants, config.home, training=config.training)
+    chunk = make_train_chunk(config)
+    results = {}
+    for threads in (1, 4):
+        # Each thread's first call waits until `threads` threads have called: the calls must be
+        # made from that many threads at once (else the barrier's 60 s timeout breaks it).
+        callers, barrier = set(), threading.Barrier(threads, timeout=60)
+
+        def recorded_chunk(*args, callers=callers, barrier=barrier):
+            if threading.get_ident() not in callers:
+                callers.add(threading.get_ident())
+                barrier.wait()
+            return chunk(*args)
+
+        groups = learner_groups(5, params, one_per_call=True)
+        trained, metrics = train_chunk_of_each(recorded_chunk, groups, params, 0, threads)
+        assert len(callers) == threads
+        keys = [jax.random.key_data(group.keys) for group in trained]
+        results[threads] = jax.tree.leaves((keys, [group.tables for group in trained], metrics))
+    for one, many in zip(results[1], results[4], strict=True):
+        np.testing.assert_array_equal(one, many)
+
+
+def test_dispatch_threads_are_the_cores_this_process_may_use():
+    assert dispatch_threads() == len(os.sched_getaffinity(0)) >= 1
 
 
 def test_split_learners_then_join_gives_them_back():
