@@ -18,7 +18,7 @@ TRAINING_OVER_DEVICES = "bayes_home.cli.bench:training_seconds_over_devices"
 DESCRIPTION = """\
 Print throughput figures measured on this machine:
   - occupant training episodes per second (independent learners: on the CPU one compiled call
-    per learner, as train_occupants runs them), for 1, 64, 1024 homes;
+    per learner, from one thread per core, as train_occupants runs them), for 1, 64, 1024 homes;
   - frozen-occupant episodes per second (no SHS, vmapped homes), for 1, 64, 1024 homes;
   - for both, nanoseconds per live home-step, beside a plain NumPy loop of the same step on one
     home (the reference for what one core does);
