@@ -351,6 +351,7 @@ def train_occupants(
     lead = params.pmv.shape[:2]
     chunk = make_train_chunk(config)
     groups = learner_groups(seed, params)
+    params = params._replace(tables=None)  # the groups hold the learners' own copies
     metrics, done = [], 0  # metrics: per chunk, per group
     while done < training.episodes:
         groups, chunk_metrics = train_chunk_of_each(chunk, groups, params, done)
