@@ -315,11 +315,11 @@ def train_chunk_of_each(
     placed = {device: jax.device_put(schedules, device) for device in devices}
 
     def train(group: Learners) -> tuple[Learners, EpisodeMetrics]:
-        keys, chunk_keys = _split_keys(group.keys)
-        local = placed[next(iter(group.pmv.devices()))]._replace(
-            pmv=group.pmv, penalty=group.penalty
-        )
-        tables, metrics = chunk(chunk_keys, group.tables, local, first_episode)
+        device = next(iter(group.pmv.devices()))
+        with jax.default_device(device):  # a thread's own default is not the caller's
+            keys, chunk_keys = _split_keys(group.keys)
+            local = placed[device]._replace(pmv=group.pmv, penalty=group.penalty)
+            tables, metrics = chunk(chunk_keys, group.tables, local, first_episode)
         return group._replace(keys=keys, tables=tables), metrics
 
     threads = min(dispatch_threads() if threads is None else threads, len(groups))

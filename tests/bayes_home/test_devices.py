@@ -59,6 +59,7 @@ def compute(trained) -> dict[str, np.ndarray]:
     for seed, run in zip(TRAINING_SEEDS, runs, strict=True):
         for name, values in run.tables._asdict().items():
             arrays[f"training_{seed}_{name}"] = np.asarray(values)
+    stays_on_the_last_device(trained.config)
     for j, group in enumerate(spread_learners(trained.config)):
         for name, values in group.tables._asdict().items():
             arrays[f"spread_{j}_{name}"] = np.asarray(values)
@@ -90,6 +91,19 @@ def spread_learners(config) -> list[Learners]:
         jax.devices()
     )
     return groups
+
+
+def stays_on_the_last_device(config) -> None:
+    """One training chunk started under ``jax.default_device`` of the last device (as
+    ``map_over_devices`` starts a seed's training there), its learners called from 2 threads:
+    asserts that every learner's keys, tables and curves stay on that device."""
+    device = jax.devices()[-1]
+    with jax.default_device(device):
+        params = home_params(config.occupants, config.home, training=config.training)
+        groups = learner_groups(SEED, params, one_per_call=True)
+        groups, metrics = train_chunk_of_each(make_train_chunk(config), groups, params, 0, 2)
+    leaves = jax.tree.leaves((groups, metrics))
+    assert {place for leaf in leaves for place in leaf.devices()} == {device}
 
 
 _TWO_DEVICE_SCRIPT = textwrap.dedent(
