@@ -237,8 +237,10 @@ def test_learners_called_from_several_threads_equal_one_thread():
         np.testing.assert_array_equal(one, many)
 
 
-def test_dispatch_threads_are_the_cores_this_process_may_use():
+def test_dispatch_threads_are_the_cores_this_process_may_use(monkeypatch):
     assert dispatch_threads() == len(os.sched_getaffinity(0)) >= 1
+    monkeypatch.delattr(os, "sched_getaffinity")  # a system without affinity masks
+    assert dispatch_threads() == (os.cpu_count() or 1)
 
 
 def test_split_learners_then_join_gives_them_back():
