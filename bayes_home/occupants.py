@@ -256,17 +256,15 @@ def split_learners(
 
 
 def join_learners(groups: list, lead: tuple[int, int]):
-    """The inverse of ``split_learners`` for any tree of (n, C, …) leaves (tables, metrics)."""
+    """The inverse of ``split_learners`` for any tree of (n, C, …) leaves (tables, metrics):
+    one concatenation per leaf, so the joined arrays are held once beside the groups'."""
     if len(groups) == 1:
         return groups[0]
-    n, n_levels = lead
-    rows = [
-        jax.tree.map(
-            lambda *parts: jnp.concatenate(parts, 1), *groups[i * n_levels : (i + 1) * n_levels]
-        )
-        for i in range(n)
-    ]
-    return jax.tree.map(lambda *parts: jnp.concatenate(parts, 0), *rows)
+
+    def join(*parts):  # row-major (1, 1, …) parts: along the occupants, then back to (n, C, …)
+        return jnp.concatenate(parts, 0).reshape(*lead, *parts[0].shape[2:])
+
+    return jax.tree.map(join, *groups)
 
 
 def learner_groups(
