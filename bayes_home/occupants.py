@@ -306,31 +306,28 @@ def train_chunk_of_each(
     """One chunk of episodes for every group; the groups' tables are donated and replaced.
 
     The groups are shared out over ``threads`` threads (None: ``dispatch_threads()``), group j
-    to thread j mod threads, each queuing its groups' calls without waiting. Every group runs
-    the same program on its own arrays, so the result does not depend on the threads."""
+    to thread j mod threads (one task per thread: a task per group cost 29 ms per 1024 groups,
+    3 % of a chunk), each queuing its groups' calls without waiting. Every group runs the same
+    program on its own arrays, so the result does not depend on the threads."""
     schedules = params._replace(tables=None, pmv=None, penalty=None)  # the groups bring theirs
-    devices = {next(iter(group.pmv.devices())) for group in groups}
-    placed = {device: jax.device_put(schedules, device) for device in devices}
+    group_devices = [next(iter(group.pmv.devices())) for group in groups]
+    placed = {device: jax.device_put(schedules, device) for device in set(group_devices)}
 
-    def train(group: Learners) -> tuple[Learners, EpisodeMetrics]:
-        device = next(iter(group.pmv.devices()))
+    def train(j: int) -> tuple[Learners, EpisodeMetrics]:
+        group, device = groups[j], group_devices[j]
         with jax.default_device(device):  # a thread's own default is not the caller's
             keys, chunk_keys = _split_keys(group.keys)
             local = placed[device]._replace(pmv=group.pmv, penalty=group.penalty)
             tables, metrics = chunk(chunk_keys, group.tables, local, first_episode)
         return group._replace(keys=keys, tables=tables), metrics
 
+    def train_share(k: int) -> list:
+        return [train(j) for j in range(k, len(groups), threads)]
+
     threads = min(dispatch_threads() if threads is None else threads, len(groups))
-    if threads == 1:
-        results = [train(group) for group in groups]
-    else:
-
-        def train_share(k: int) -> list:
-            return [train(group) for group in groups[k::threads]]
-
-        with ThreadPoolExecutor(max_workers=threads) as pool:
-            shares = list(pool.map(train_share, range(threads)))
-        results = [shares[j % threads][j // threads] for j in range(len(groups))]
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        shares = list(pool.map(train_share, range(threads)))
+    results = (shares[j % threads][j // threads] for j in range(len(groups)))
     trained, metrics = zip(*results, strict=True)
     return list(trained), list(metrics)
 
