@@ -237,6 +237,12 @@ def test_learners_called_from_several_threads_equal_one_thread():
         np.testing.assert_array_equal(one, many)
 
 
+@pytest.mark.parametrize("threads", [0, -1, 1.5])
+def test_a_thread_count_below_one_or_fractional_is_refused(threads):
+    with pytest.raises(ValueError, match=f"threads = {threads!r} is not allowed"):
+        train_chunk_of_each(None, [], None, 0, threads)
+
+
 def test_dispatch_threads_are_the_cores_this_process_may_use(monkeypatch):
     assert dispatch_threads() == len(os.sched_getaffinity(0)) >= 1
     monkeypatch.delattr(os, "sched_getaffinity")  # a system without affinity masks
