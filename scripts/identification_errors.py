@@ -6,13 +6,15 @@ scores come in.
     python scripts/identification_errors.py runs/exp_a/units/poshs_n4.npz \\
         runs/exp_a/units/poshs_n5.npz
 
-A unit is ``OUT/exp_a/units/<variant>_n<N>.npz`` of ``bayes-home reproduce exp-a --out OUT``.
-Each is read as saved (whatever code made it); nothing is recomputed. With ``--trace`` the unit's
-cell is run again with the packaged Experiment A config on its seeds, the occupants read from (or
-trained into) ``--occupants`` (``OUT/occupants/``), checked to identify as the saved unit did,
-and for each seed's first test episode declared new it lists where that episode settles against
-its occupant's training episodes in the same outfit, and the SHS's moves in the activities that
-differ with the belief-weighted press probability each acted on:
+A unit is ``OUT/exp_a/units/<variant>_n<N>.npz`` of ``bayes-home reproduce exp-a --out OUT``, or
+``OUT/variability/units/spread<S>_poshs_n<N>.npz`` of ``reproduce variability`` (the same fields;
+``--trace`` reruns Experiment A's cells only). Each is read as saved (whatever code made it);
+nothing is recomputed. With ``--trace`` the unit's cell is run again with the packaged Experiment A
+config on its seeds, the occupants read from (or trained into) ``--occupants``
+(``OUT/occupants/``), checked to identify as the saved unit did, and for each seed's first test
+episode declared new it lists where that episode settles against its occupant's training episodes
+in the same outfit, and the SHS's moves in the activities that differ with the belief-weighted
+press probability each acted on:
 
     python scripts/identification_errors.py --trace --occupants runs/occupants \
         runs/exp_a/units/poshs_n4.npz
