@@ -309,7 +309,9 @@ def train_chunk_of_each(
     to thread j mod threads (one task per thread: a task per group cost 29 ms per 1024 groups,
     3 % of a chunk), each queuing its groups' calls without waiting. Every group runs the same
     program on its own arrays, so the result does not depend on the threads."""
-    if threads is not None and not (isinstance(threads, int) and threads >= 1):
+    if threads is not None and (
+        isinstance(threads, bool) or not isinstance(threads, int) or threads < 1
+    ):
         raise ValueError(f"threads = {threads!r} is not allowed: a whole number ≥ 1, or None")
     schedules = params._replace(tables=None, pmv=None, penalty=None)  # the groups bring theirs
     group_devices = [next(iter(group.pmv.devices())) for group in groups]

@@ -59,7 +59,6 @@ def compute(trained) -> dict[str, np.ndarray]:
     for seed, run in zip(TRAINING_SEEDS, runs, strict=True):
         for name, values in run.tables._asdict().items():
             arrays[f"training_{seed}_{name}"] = np.asarray(values)
-    stays_on_the_last_device(trained.config)
     for j, group in enumerate(spread_learners(trained.config)):
         for name, values in group.tables._asdict().items():
             arrays[f"spread_{j}_{name}"] = np.asarray(values)
@@ -96,7 +95,8 @@ def spread_learners(config) -> list[Learners]:
 def stays_on_the_last_device(config) -> None:
     """One training chunk started under ``jax.default_device`` of the last device (as
     ``map_over_devices`` starts a seed's training there), its learners called from 2 threads:
-    asserts that every learner's keys, tables and curves stay on that device."""
+    asserts that every learner's keys, tables and curves stay on that device. Run in the
+    two-device subprocess only: with one device it cannot fail."""
     device = jax.devices()[-1]
     with jax.default_device(device):
         params = home_params(config.occupants, config.home, training=config.training)
@@ -112,10 +112,12 @@ _TWO_DEVICE_SCRIPT = textwrap.dedent(
     sys.path.insert(0, {str(ROOT)!r})
     import jax, numpy as np
     from bayes_home.occupants import load_occupants
-    from tests.bayes_home.test_devices import compute
+    from tests.bayes_home.test_devices import compute, stays_on_the_last_device
 
     assert len(jax.devices()) == 2, jax.devices()
-    np.savez(sys.argv[2], **compute(load_occupants(sys.argv[1])))
+    trained = load_occupants(sys.argv[1])
+    stays_on_the_last_device(trained.config)
+    np.savez(sys.argv[2], **compute(trained))
     """
 )
 

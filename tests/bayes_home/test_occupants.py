@@ -237,8 +237,8 @@ def test_learners_called_from_several_threads_equal_one_thread():
         np.testing.assert_array_equal(one, many)
 
 
-@pytest.mark.parametrize("threads", [0, -1, 1.5])
-def test_a_thread_count_below_one_or_fractional_is_refused(threads):
+@pytest.mark.parametrize("threads", [0, -1, 1.5, True])
+def test_a_thread_count_below_one_or_not_a_whole_number_is_refused(threads):
     with pytest.raises(ValueError, match=f"threads = {threads!r} is not allowed"):
         train_chunk_of_each(None, [], None, 0, threads)
 
