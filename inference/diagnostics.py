@@ -27,7 +27,6 @@ mode where one occupant explains every episode and the other sits unused at its 
 import dataclasses
 import functools
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import arviz
@@ -42,6 +41,7 @@ from jax.scipy.special import log_softmax, logsumexp
 from numpyro.infer import MCMC, NUTS
 from numpyro.infer.util import unconstrain_fn
 
+from inference.nuts_settings import CHAIN_METHODS, CI_PROB, NutsConfig
 from models import (
     N_ACTIVITIES,
     REPRESENTATIONS,
@@ -79,9 +79,6 @@ __all__ = [
     "to_datatree",
 ]
 
-# [choice] sequential by default: faster than vectorized here (NUTS trees differ between chains)
-CHAIN_METHODS = ("sequential", "vectorized")
-CI_PROB = 0.94  # [choice] credible interval of summaries and plots (ArviZ's former default)
 PREFERENCE_VARIABLES = ("temperature_mean", "temperature_std", "humidity_mean", "humidity_std")
 WITHIN_VARIABLES = ("temperature_within_std", "humidity_within_std")  # daily-aims model only
 IDENTITY_VARIABLE = "identity_probability"
@@ -91,38 +88,6 @@ _INIT_JITTER = 0.05  # relative spread of the chains' starting points around the
 _START_STD = (0.1, 0.5)
 CONTINUOUS = "12d continuous"  # the LOO table's name of the continuous model beside a grid's
 INDEPENDENT = "12d independent"  # the grid model whose readings are independent (no daily aims)
-
-
-@dataclass(frozen=True)
-class NutsConfig:
-    """NUTS settings: chains, kept draws and warm-up draws per chain, how chains run
-    (``"sequential"`` or ``"vectorized"``), the step-size adaptation target, the deepest
-    trajectory tree (at most 2**depth − 1 leapfrog steps per draw: numpyro's 10 by default; a
-    smaller depth caps the cost of each draw for a quick look), a progress bar, and the
-    preference prior of the model."""
-
-    num_chains: int = 2
-    num_draws: int = 500
-    num_warmup: int = 500
-    chain_method: str = "sequential"
-    target_accept_prob: float = 0.8
-    max_tree_depth: int = 10
-    progress_bar: bool = False
-    prior: PreferencePrior = field(default_factory=PreferencePrior)
-
-    def __post_init__(self) -> None:
-        for name in ("num_chains", "num_draws", "num_warmup", "max_tree_depth"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise ValueError(f"{name}={value!r}: must be an integer >= 1")
-        if self.chain_method not in CHAIN_METHODS:
-            raise ValueError(
-                f"chain_method={self.chain_method!r}: allowed {', '.join(CHAIN_METHODS)}"
-            )
-        if not 0 < self.target_accept_prob < 1:
-            raise ValueError(
-                f"target_accept_prob={self.target_accept_prob!r}: must lie strictly in (0, 1)"
-            )
 
 
 class DiagnosticsResult(NamedTuple):

@@ -4,28 +4,14 @@ import argparse
 import os
 from pathlib import Path
 
-import jax
-import matplotlib.pyplot as plt
-import pandas as pd
-
 from bayes_home.cli.readings import add_readings_argument, describe_readings, readings_grid
-from bayes_home.steplog import read_step_log, step_log_to_episodes
-from inference.diagnostic_plots import (
-    PPC_BAND,
-    grid_ppc,
-    plot_grid_ppc,
-    plot_posterior,
-    plot_ppc,
-    plot_trace,
-    ppc_coverage,
-)
-from inference.diagnostics import CHAIN_METHODS, CI_PROB, NutsConfig, run_diagnostics
 from inference.files import (
     check_output_folder,
     create_temporary,
     output_target,
     replace_with_temporary,
 )
+from inference.nuts_settings import CHAIN_METHODS, CI_PROB, NutsConfig
 
 __all__ = ["OUTPUT_FILES", "add_parser", "run_diagnose", "write_outputs"]
 
@@ -80,6 +66,10 @@ def write_outputs(result, key, episodes, out_dir: str | os.PathLike, ppc=None) -
     symlink's target is replaced (its temporary staged in the target's folder). ``ppc``: the
     grid PPC's statistics (``grid_ppc``) to draw, if the readings lie on a grid.
     """
+    import matplotlib.pyplot as plt
+
+    from inference.diagnostic_plots import plot_grid_ppc, plot_posterior, plot_ppc, plot_trace
+
     out_dir = Path(out_dir)
     staged: dict[str, Path] = {}
 
@@ -113,6 +103,14 @@ def write_outputs(result, key, episodes, out_dir: str | os.PathLike, ppc=None) -
 
 def run_diagnose(args: argparse.Namespace) -> int:
     """``diagnose``: fit, summarise, plot and compare; print the summary."""
+    # ArviZ, pandas and the sampler load here, not when the command line is built
+    import jax
+    import pandas as pd
+
+    from bayes_home.steplog import read_step_log, step_log_to_episodes
+    from inference.diagnostic_plots import PPC_BAND, grid_ppc, ppc_coverage
+    from inference.diagnostics import run_diagnostics
+
     check_output_folder(args.out, "--out", files=OUTPUT_FILES)  # before minutes of MCMC
     log = read_step_log(args.log)
     episodes, episode_ids, labels = step_log_to_episodes(log)

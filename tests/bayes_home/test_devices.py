@@ -276,15 +276,18 @@ def test_bad_process_numbers_are_named_before_the_runtime_starts(
         initialize_distributed(**arguments)
 
 
-def test_building_the_command_line_leaves_jax_unstarted():
+def test_building_the_command_line_leaves_jax_unstarted_and_arviz_unloaded():
     """``reproduce --coordinator`` starts JAX's distributed runtime after the parser is built,
     which JAX refuses once its backend has started: no module the parser imports may make a JAX
-    array at import. Checked in a fresh interpreter (this one has long started JAX)."""
+    array at import. And ``--help`` or any command other than ``diagnose`` need not wait for
+    ArviZ, pandas and pyplot (2 of the 4 s the parser took when ``diagnose`` imported them).
+    Checked in a fresh interpreter (this one has long started JAX and loaded ArviZ)."""
     code = (
-        "from bayes_home.cli import build_parser; build_parser(); "
-        "from jax._src import xla_bridge; print(bool(xla_bridge._backends))"
+        "import sys; from bayes_home.cli import build_parser; build_parser(); "
+        "from jax._src import xla_bridge; print(bool(xla_bridge._backends)); "
+        "print(sorted({'arviz', 'pandas', 'matplotlib.pyplot'} & set(sys.modules)))"
     )
     result = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=300
     )
-    assert result.stdout.strip() == "False", result.stderr
+    assert result.stdout.split("\n")[:2] == ["False", "[]"], result.stderr

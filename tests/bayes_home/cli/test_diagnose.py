@@ -20,9 +20,10 @@ import pandas as pd
 import pytest
 import xarray as xr
 
-from bayes_home.cli import diagnose, main
+from bayes_home.cli import main
 from bayes_home.cli.diagnose import OUTPUT_FILES, write_outputs
 from bayes_home.steplog import write_step_log
+from inference import diagnostic_plots, diagnostics
 from inference.diagnostics import IDENTITY_VARIABLE, DiagnosticsResult, NutsConfig
 from models import episode_batch
 from tests.bayes_home.cli.model_logs import TRUE_MEAN, TRUE_STD, model_log_columns
@@ -107,7 +108,7 @@ def _stored_result(folder, loo=None):
 @pytest.fixture
 def no_plots(monkeypatch):
     for name in ("plot_trace", "plot_posterior", "plot_ppc"):  # rendering is tested above
-        monkeypatch.setattr(diagnose, name, lambda *args, **kwargs: plt.figure())
+        monkeypatch.setattr(diagnostic_plots, name, lambda *args, **kwargs: plt.figure())
 
 
 def test_a_single_chain_runs(diagnosed, tmp_path, no_plots):
@@ -157,7 +158,7 @@ def test_an_unwritable_out_is_refused_before_the_fit(bad, diagnosed, tmp_path, c
     def no_fit(*args, **kwargs):
         raise AssertionError("the fit started")
 
-    monkeypatch.setattr(diagnose, "run_diagnostics", no_fit)
+    monkeypatch.setattr(diagnostics, "run_diagnostics", no_fit)
     (tmp_path / "file").write_text("x")
     (tmp_path / "folder_named_summary" / "summary.csv").mkdir(parents=True)
     out = tmp_path / bad
@@ -179,7 +180,7 @@ def test_the_sampler_gets_the_tree_depth_asked_for(diagnosed, tmp_path, monkeypa
         asked.append(config.max_tree_depth)
         raise _Recorded
 
-    monkeypatch.setattr(diagnose, "run_diagnostics", record)
+    monkeypatch.setattr(diagnostics, "run_diagnostics", record)
     log = str(diagnosed[0] / "log.csv")
     for options in (["--max-tree-depth", "3"], []):
         with pytest.raises(_Recorded):

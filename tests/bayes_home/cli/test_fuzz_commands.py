@@ -16,7 +16,8 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from bayes_home import cli
-from bayes_home.cli import bench, diagnose
+from bayes_home.cli import bench
+from inference import diagnostics
 
 MAX_EXAMPLES = 150  # argument handling only (the work is stubbed): about a second in all
 
@@ -55,7 +56,7 @@ def stubbed(monkeypatch, tmp_path):
 
     monkeypatch.setattr(experiments.exp_a, "run_exp_a", reached)
     monkeypatch.setattr(experiments.exp_bc, "run_neural_experiment", reached)
-    monkeypatch.setattr(diagnose, "run_diagnostics", reached)
+    monkeypatch.setattr(diagnostics, "run_diagnostics", reached)
     for name in ("frozen_throughput", "training_throughput", "filter_throughput"):
         monkeypatch.setattr(bench, name, reached)
     (tmp_path / "log.csv").write_text(
