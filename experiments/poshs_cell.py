@@ -8,10 +8,14 @@ the belief in the true occupant per step, the Bayes-optimal oracle on the same t
 (``experiments.oracle``) and the new-occupant scores of the ROC.
 
 The ROC asks whether a rule tells a known occupant from a new one. *Known*: each test episode's
-scores against the pool, which the POSHS logged (the pool is frozen at test, ``learn_at_test``
-False, so this is the final pool). *New*: the same episode scored against the final pool with
-the true occupant's entries removed (including entries its test episodes created, so that
-every episode votes), computed here.
+scores against the final pool (the pool is frozen at test, ``learn_at_test`` False, so these
+are the scores the POSHS itself logged, up to rounding). *New*: the same episode scored against
+the final pool with the true occupant's entries removed (including entries its test episodes
+created, so that every episode votes). Both sides come from one computation here: where
+removing the occupant's entries leaves the nearest entry in place the two scores tie exactly,
+as they should. (Known scores taken from the POSHS's log, computed from its filter's running
+moments, differed from the recomputed new ones by rounding, and on near-tied scores that
+ordering moved the paper occupants' JSD AUC from 0.982 to 0.996; README.)
 """
 
 from __future__ import annotations
@@ -30,12 +34,12 @@ from bayes_home.poshs import PoshsConfig, run_poshs
 from experiments.metrics import map_entries_to_occupants
 from experiments.oracle import oracle_identify, oracle_preferences
 from experiments.runner import ExperimentSettings, Unit, run_shs_on_seeds, unit_record
-from experiments.scores import at_test, identification_fields
+from experiments.scores import identification_fields
 from inference.estimators import moments_from_observations, moments_to_preferences
 from inference.novelty import bayes_rule, jsd_rule
 from models import EpisodeBatch, Preferences
 
-__all__ = ["PoshsUnitResult", "poshs_unit", "run_poshs_cell"]
+__all__ = ["PoshsUnitResult", "poshs_unit", "run_poshs_cell", "roc_scores"]
 
 
 class PoshsUnitResult(NamedTuple):
@@ -89,12 +93,16 @@ def _novelty_scores(pool, poshs: PoshsConfig, episode, active):
 
 
 @functools.partial(jax.jit, static_argnames="poshs")
-def _new_occupant_scores(pool, poshs: PoshsConfig, episodes, occupant, entry_to_occupant):
-    """Scores of test episodes against the final pool without the true occupant's entries
-    (``entry_to_occupant == occupant``)."""
+def roc_scores(pool, poshs: PoshsConfig, episodes, occupant, entry_to_occupant):
+    """Both rules' scores of test episodes (``episodes``: activity, T, H, valid, leading axis
+    episode) against the final pool, known (every active entry) and new (without the true
+    ``occupant``'s entries, ``entry_to_occupant == occupant``): ((JSD known, Bayes known), (JSD
+    new, Bayes new)), each (episodes,). One computation serves both sides of the ROC."""
 
     def one(episode, true):
-        return _novelty_scores(pool, poshs, episode, pool.active & (entry_to_occupant != true))
+        known = _novelty_scores(pool, poshs, episode, pool.active)
+        new = _novelty_scores(pool, poshs, episode, pool.active & (entry_to_occupant != true))
+        return known, new
 
     return jax.vmap(one)(episodes, occupant)
 
@@ -130,7 +138,7 @@ def _score_seed(
     )
     capacity = pool.active.shape[0]
     owners = map_entries_to_occupants(log.updated_entry, log.occupant, capacity, n_occupants)
-    jsd_new, bayes_new = _new_occupant_scores(
+    (jsd_known, bayes_known), (jsd_new, bayes_new) = roc_scores(
         pool, poshs, tuple(episodes), jnp.asarray(true_test), jnp.asarray(owners)
     )
     return {
@@ -138,7 +146,9 @@ def _score_seed(
         "belief_true": belief_true.mean(0),
         "oracle_predicted": oracle_predicted,
         "oracle_belief_true": oracle_belief_true,
+        "jsd_known": np.asarray(jsd_known),
         "jsd_new": np.asarray(jsd_new),
+        "bayes_known": np.asarray(bayes_known),
         "bayes_new": np.asarray(bayes_new),
     }
 
@@ -172,8 +182,6 @@ def run_poshs_cell(
     scored = {name: np.stack([seed[name] for seed in per_seed]) for name in per_seed[0]}
     return PoshsUnitResult(
         **identification,
-        jsd_known=at_test(log.jsd_score, log.phase),
-        bayes_known=at_test(log.bayes_score, log.phase),
         occupant_reward=log.occupant_reward,
         th_steps=log.th_steps,
         **scored,
