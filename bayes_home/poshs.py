@@ -86,6 +86,7 @@ __all__ = [
     "PoshsEpisode",
     "init_pool",
     "make_poshs",
+    "novelty_decisions",
     "parameter_count",
     "q_update",
     "run_poshs",
@@ -251,20 +252,33 @@ def _observe(config: PoshsConfig, pool: PoolState, episode: PoshsEpisode, step: 
     return episode._replace(belief=belief), belief_probabilities(belief)
 
 
+def novelty_decisions(
+    config: PoshsConfig, pool: PoolState, preferences: Preferences, counts, episode, active
+):
+    """Both new-occupant rules on one episode against the pool slots in ``active``: its
+    ``preferences`` (n_activities, 2) with their valid-reading ``counts`` (JSD rule) and its
+    readings ``episode`` = (activity, T, H, valid) (Bayesian rule). (JSD, Bayes) decisions; the
+    POSHS's own verdict and the experiments' new-occupant scores both come from here."""
+    activity, temperature, humidity, valid = episode
+    known = Preferences(pool.mean, pool.std)
+    jsd = jsd_rule(
+        preferences, counts, known, config.tau, active=active,
+        combine=config.combine, amplification=config.amplification, grid=config.filter.grid,
+    )  # fmt: skip
+    bayes = bayes_rule(
+        activity, temperature, humidity, valid, known,
+        config=config.filter, concentration=config.concentration,
+        counts_per_occupant=pool.seen, threshold=config.bayes_threshold, active=active,
+    )  # fmt: skip
+    return jsd, bayes
+
+
 def _novelty(config: PoshsConfig, pool: PoolState, belief: BeliefState, record, valid) -> _Novelty:
     """Both new-occupant rules on the episode against the known entries."""
     preferences = moments_to_preferences(belief.moments, config.filter.floor)
     counts = belief.moments.count
-    known = Preferences(pool.mean, pool.std)
-    jsd = jsd_rule(
-        preferences, counts, known, config.tau, active=pool.active,
-        combine=config.combine, amplification=config.amplification, grid=config.filter.grid,
-    )  # fmt: skip
-    bayes = bayes_rule(
-        record.activity, record.temperature, record.humidity, valid, known,
-        config=config.filter, concentration=config.concentration,
-        counts_per_occupant=pool.seen, threshold=config.bayes_threshold, active=pool.active,
-    )  # fmt: skip
+    episode = (record.activity, record.temperature, record.humidity, valid)
+    jsd, bayes = novelty_decisions(config, pool, preferences, counts, episode, pool.active)
     decision = jsd if config.rule == "jsd" else bayes
     declared_new = decision.is_new | ~pool.active.any()
     return _Novelty(jsd, bayes, decision, declared_new, preferences, counts)

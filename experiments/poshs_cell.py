@@ -30,14 +30,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from bayes_home.occupants import TrainedOccupants
-from bayes_home.poshs import PoshsConfig, run_poshs
+from bayes_home.poshs import PoshsConfig, novelty_decisions, run_poshs
 from experiments.metrics import map_entries_to_occupants
 from experiments.oracle import oracle_identify, oracle_preferences
 from experiments.runner import ExperimentSettings, Unit, run_shs_on_seeds, unit_record
 from experiments.scores import identification_fields
 from inference.estimators import moments_from_observations, moments_to_preferences
-from inference.novelty import bayes_rule, jsd_rule
-from models import EpisodeBatch, Preferences
+from models import EpisodeBatch
 
 __all__ = ["PoshsUnitResult", "poshs_unit", "run_poshs_cell", "roc_scores"]
 
@@ -63,32 +62,11 @@ class PoshsUnitResult(NamedTuple):
 
 
 def _novelty_scores(pool, poshs: PoshsConfig, episode, active):
-    """(JSD score, Bayes score) of one episode against the pool slots in ``active``."""
-    activity, temperature, humidity, valid = episode
-    moments = moments_from_observations(activity, temperature, humidity, valid, poshs.n_activities)
-    episode_preferences = moments_to_preferences(moments, poshs.filter.floor)
-    known = Preferences(pool.mean, pool.std)
-    jsd = jsd_rule(
-        episode_preferences,
-        moments.count,
-        known,
-        poshs.tau,
-        active=active,
-        combine=poshs.combine,
-        amplification=poshs.amplification,
-        grid=poshs.filter.grid,
-    )
-    bayes = bayes_rule(
-        activity,
-        temperature,
-        humidity,
-        valid,
-        known,
-        config=poshs.filter,
-        concentration=poshs.concentration,
-        counts_per_occupant=pool.seen,
-        active=active,
-    )
+    """(JSD score, Bayes score) of one episode against the pool slots in ``active``, its
+    preferences estimated from its readings (``bayes_home.poshs.novelty_decisions``)."""
+    moments = moments_from_observations(*episode, poshs.n_activities)
+    preferences = moments_to_preferences(moments, poshs.filter.floor)
+    jsd, bayes = novelty_decisions(poshs, pool, preferences, moments.count, episode, active)
     return jsd.score, bayes.score
 
 

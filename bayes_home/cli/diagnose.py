@@ -4,7 +4,10 @@ import argparse
 import os
 from pathlib import Path
 
+import jax
+
 from bayes_home.cli.readings import add_readings_argument, describe_readings, readings_grid
+from bayes_home.steplog import read_step_log, step_log_to_episodes
 from inference.files import (
     check_output_folder,
     create_temporary,
@@ -104,10 +107,8 @@ def write_outputs(result, key, episodes, out_dir: str | os.PathLike, ppc=None) -
 def run_diagnose(args: argparse.Namespace) -> int:
     """``diagnose``: fit, summarise, plot and compare; print the summary."""
     # ArviZ, pandas and the sampler load here, not when the command line is built
-    import jax
     import pandas as pd
 
-    from bayes_home.steplog import read_step_log, step_log_to_episodes
     from inference.diagnostic_plots import PPC_BAND, grid_ppc, ppc_coverage
     from inference.diagnostics import run_diagnostics
 
