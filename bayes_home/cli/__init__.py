@@ -67,10 +67,10 @@ def main(argv: list[str] | None = None) -> int:
         return code
     except BrokenPipeError:
         return _quiet_broken_pipe()
-    except (ValueError, FileNotFoundError) as error:
+    except ValueError as error:
         print(f"bayes-home {args.command}: error: {error}", file=sys.stderr)
         return 2
-    except OSError as error:  # a file that cannot be read or written: name it, no traceback
+    except OSError as error:  # a file that is missing, unreadable or unwritable: name it
         print(f"bayes-home {args.command}: error: {_os_error_message(error)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

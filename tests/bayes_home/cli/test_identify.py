@@ -260,7 +260,11 @@ def test_identify_missing_file_exits_2(files, capsys, tmp_path):
     code, _, err = _run(
         capsys, ["identify", "--pool", str(tmp_path / "absent.json"), str(folder / "log.csv")]
     )
-    assert code == 2 and "absent.json" in err
+    assert code == 2
+    assert (
+        err.strip()
+        == f"bayes-home identify: error: {tmp_path / 'absent.json'}: No such file or directory"
+    )
 
 
 def test_identify_rejects_bad_tau(files, capsys):
