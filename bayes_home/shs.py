@@ -22,9 +22,10 @@ occupant, the SHS applied; :func:`plan_protocol` gives its keys and who is home 
 and the occupant has not undone one of the SHS's moves earlier in the episode (:func:`yields`).
 
 The acting rules every controller shares are written once, here: :func:`press_probabilities`
-and :func:`gain_expected` (act when the chance that the occupant would press the button makes
-pressing it for them pay: :func:`press_threshold`), the older gates :func:`belief_gate`,
-:func:`action_margin_met` and :func:`press_share_met`, and :func:`yields`.
+(and :func:`press_log_evidence`, what trained counts say of its prior) and :func:`gain_expected`
+(act when the chance that the occupant would press the button makes pressing it for them pay:
+:func:`press_threshold`), the older gates :func:`belief_gate`, :func:`action_margin_met` and
+:func:`press_share_met`, and :func:`yields`.
 """
 
 from __future__ import annotations
@@ -71,6 +72,7 @@ __all__ = [
     "no_exploration",
     "plan_protocol",
     "play_episode",
+    "press_log_evidence",
     "press_probabilities",
     "press_share_met",
     "press_threshold",
@@ -203,6 +205,26 @@ def press_probabilities(counts, prior: float) -> jax.Array:
     occupants pressed there (``none``: did not set TH), with a symmetric Dirichlet prior of total
     weight ``prior`` (a state never seen gives 1/5 each)."""
     return (counts + prior / N_SHS_ACTIONS) / (counts.sum(-1, keepdims=True) + prior)
+
+
+def press_log_evidence(counts, prior: float) -> jax.Array:
+    """Log probability (nats) of the presses behind ``counts`` (…, 5), in the order they came,
+    under :func:`press_probabilities`' model: each state's buttons drawn from its own
+    probabilities, those from the symmetric Dirichlet of total weight ``prior`` (the
+    Dirichlet-multinomial marginal likelihood without the multinomial coefficient, which does not
+    depend on ``prior``). Summed over the states; comparing priors on trained counts is how the
+    POSHS's default was chosen (``PoshsConfig.press_prior``)."""
+    counts = jnp.asarray(counts, jnp.float32)
+    weight = jnp.float32(prior)
+    per_state = (
+        jax.scipy.special.gammaln(weight)
+        - jax.scipy.special.gammaln(counts.sum(-1) + weight)
+        + (
+            jax.scipy.special.gammaln(counts + weight / N_SHS_ACTIONS)
+            - jax.scipy.special.gammaln(weight / N_SHS_ACTIONS)
+        ).sum(-1)
+    )
+    return per_state.sum()
 
 
 def gain_expected(probability, action, threshold) -> jax.Array:

@@ -18,6 +18,11 @@ press probability each acted on:
 
     python scripts/identification_errors.py --trace --occupants runs/occupants \
         runs/exp_a/units/poshs_n4.npz
+
+``--press-evidence`` runs the cell again the same way and prints, per seed, the log evidence of
+its final pool's press counts under each Dirichlet prior weight of ``PRIOR_WEIGHTS``
+(``bayes_home.shs.press_log_evidence``): what the trained counts say of the POSHS's
+``press_prior``.
 """
 
 from __future__ import annotations
@@ -34,6 +39,9 @@ import numpy as np
 FIELDS = ("occupant", "phase", "identified", "predicted", "oracle_predicted", "jsd_known")
 # A score within this of a multiple of the step is on it (float32 divergences are ~1e-4 off).
 LEVEL_TOLERANCE = 1e-3
+# The press priors --press-evidence compares: Perks's (1, the default), Jeffreys's (2.5) and
+# Laplace's (5) total weight over the five actions, and one sparser.
+PRIOR_WEIGHTS = (0.2, 1.0, 2.5, 5.0)
 
 
 def score_step(n_activities: int) -> float:
@@ -278,9 +286,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="run each unit's cell again and trace each seed's first test episode declared new",
     )  # fmt: skip
     parser.add_argument(
+        "--press-evidence", action="store_true",
+        help="run each unit's cell again and print the log evidence of its final pools' press "
+        f"counts under the press prior weights {', '.join(map(str, PRIOR_WEIGHTS))}",
+    )  # fmt: skip
+    parser.add_argument(
         "--occupants", type=Path, default=Path("runs/occupants"),
-        help="with --trace: the trained-occupants folder of the reproduce run (default "
-        "runs/occupants)",
+        help="with --trace or --press-evidence: the trained-occupants folder of the reproduce "
+        "run (default runs/occupants)",
     )  # fmt: skip
     args = parser.parse_args(argv)
     for path in args.units:
@@ -288,27 +301,61 @@ def main(argv: Sequence[str] | None = None) -> int:
             unit, record = read_unit_arrays(path)
             for line in report_lines(path.stem, unit, record):
                 print(line)
+            if args.trace or args.press_evidence:
+                rerun = rerun_as_saved(path.stem, unit, args.occupants)
             if args.trace:
-                trace_unit(path.stem, unit, args.occupants)
+                trace_unit(rerun)
+            if args.press_evidence:
+                for line in press_evidence_lines(rerun):
+                    print("  " + line)
         except ValueError as error:
             print(f"error: {error}", file=sys.stderr)
             return 2
     return 0
 
 
-def trace_unit(name: str, unit: Mapping[str, np.ndarray], occupant_folder: Path) -> None:
-    """Print ``trace_lines`` of every seed of the cell run again; ValueError if the run does not
-    identify as the saved unit did (other code, config or occupants)."""
-    import jax
-
+def rerun_as_saved(name: str, unit: Mapping[str, np.ndarray], occupant_folder: Path):
+    """``rerun_cell`` on the unit's seeds; ValueError if the run does not identify as the saved
+    unit did (other code, config or occupants)."""
     n_seeds = np.asarray(unit["phase"]).shape[0]
-    poshs, home, letters, seeds, result = rerun_cell(name, n_seeds, occupant_folder)
-    if not np.array_equal(result.log.identified, unit["identified"]):
+    rerun = rerun_cell(name, n_seeds, occupant_folder)
+    if not np.array_equal(rerun[-1].log.identified, unit["identified"]):
         raise ValueError(
             f"{name}: run again, the cell identifies otherwise than the saved unit (other code, "
             "config or occupants than made it)"
         )
     print("  run again: identifies as the saved unit")
+    return rerun
+
+
+def press_evidence_lines(rerun, weights: Sequence[float] = PRIOR_WEIGHTS) -> list[str]:
+    """Per seed of a ``rerun_cell`` result: the log evidence (nats) of the final pool's press
+    counts (its active entries) under each prior weight, as differences from the configured
+    ``press_prior``'s, and the weight they favour."""
+    from bayes_home.shs import press_log_evidence
+
+    poshs, _, _, seeds, result = rerun
+    lines = [
+        f"press counts' log evidence (nats) against press_prior {poshs.press_prior:g}, "
+        f"weights {' / '.join(f'{w:g}' for w in weights)}:"
+    ]
+    for index, seed in enumerate(seeds):
+        pool = result.state
+        counts = np.asarray(pool.presses[index])[np.asarray(pool.active[index])]
+        evidence = np.array([float(press_log_evidence(counts, w)) for w in weights])
+        own = float(press_log_evidence(counts, poshs.press_prior))
+        lines.append(
+            f"  seed {seed}: {' / '.join(f'{e - own:+.1f}' for e in evidence)}; most probable "
+            f"{weights[int(np.argmax(evidence))]:g}"
+        )
+    return lines
+
+
+def trace_unit(rerun) -> None:
+    """Print ``trace_lines`` of every seed of a cell run again (``rerun_as_saved``)."""
+    import jax
+
+    poshs, home, letters, seeds, result = rerun
     for index, seed in enumerate(seeds):
         log, pool = jax.tree.map(lambda a, i=index: a[i], (result.log, result.state))
         for line in trace_lines(seed, log, pool, letters, home.grid, poshs.press_prior):

@@ -35,6 +35,7 @@ from bayes_home.shs import (
     no_exploration,
     plan_protocol,
     play_episode,
+    press_log_evidence,
     press_probabilities,
     press_share_met,
     press_threshold,
@@ -106,6 +107,35 @@ def test_press_probabilities_add_a_symmetric_dirichlet_prior():
     np.testing.assert_allclose(got[0], np.array([3.2, 0.2, 0.2, 0.2, 1.2]) / 5.0, rtol=1e-6)
     np.testing.assert_allclose(got[1], 0.2, rtol=1e-6)  # never seen: uniform
     np.testing.assert_allclose(got.sum(-1), 1.0, rtol=1e-6)
+
+
+@pytest.mark.parametrize("prior", [0.2, 1.0, 5.0])
+def test_press_log_evidence_is_the_dirichlet_multinomials(prior, rng):
+    """Against scipy's Dirichlet-multinomial: its log pmf of each state's counts less the
+    multinomial coefficient (the evidence of the presses in the order they came), summed over
+    the states; a state never seen adds nothing. Tolerance: float32 log-gamma sums of a few
+    hundred nats."""
+    from scipy.special import gammaln
+    from scipy.stats import dirichlet_multinomial
+
+    counts = rng.integers(0, 12, size=(4, 3, 5)).astype(float)
+    counts[0, 0] = 0.0
+    expected = 0.0
+    for state in counts.reshape(-1, 5):
+        n = state.sum()
+        if n:
+            coefficient = gammaln(n + 1) - gammaln(state + 1).sum()
+            expected += dirichlet_multinomial.logpmf(state, np.full(5, prior / 5), n) - coefficient
+    got = float(press_log_evidence(jnp.asarray(counts), prior))
+    np.testing.assert_allclose(got, expected, rtol=1e-5)
+    assert float(press_log_evidence(jnp.zeros((2, 5)), prior)) == 0.0
+
+
+def test_presses_of_one_button_per_state_favour_the_sparser_prior():
+    one_button = jnp.array([[6.0, 0, 0, 0, 0], [0, 0, 0, 0, 9.0], [0, 3.0, 0, 0, 0]])
+    mixed = jnp.array([[2.0, 2, 2, 2, 2], [1.0, 2, 1, 2, 1]])
+    assert press_log_evidence(one_button, 1.0) > press_log_evidence(one_button, 5.0)
+    assert press_log_evidence(mixed, 5.0) > press_log_evidence(mixed, 1.0)
 
 
 def test_undoes_shs_action_table():
