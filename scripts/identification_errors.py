@@ -33,6 +33,7 @@ import sys
 import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -227,10 +228,20 @@ def trace_lines(seed: int, log, pool, letters, grid, press_prior: float) -> list
     return lines
 
 
-def rerun_cell(name: str, n_seeds: int, occupant_folder: Path):
-    """(the POSHS config, the home, its occupants' letters, the seeds, the protocol's result as
-    NumPy) of Experiment A's cell ``name`` (a unit's file name, e.g. ``poshs_n4``), run with
-    the packaged config."""
+class Rerun(NamedTuple):
+    """A cell run again: its POSHS config, home, occupants' letters, seeds, and the protocol's
+    result as NumPy (leading axis seed)."""
+
+    poshs: Any
+    home: Any
+    letters: Sequence[str]
+    seeds: Sequence[int]
+    result: Any
+
+
+def rerun_cell(name: str, n_seeds: int, occupant_folder: Path) -> Rerun:
+    """Experiment A's cell ``name`` (a unit's file name, e.g. ``poshs_n4``) run again with the
+    packaged config."""
     import jax
 
     from bayes_home.poshs import run_poshs
@@ -255,7 +266,7 @@ def rerun_cell(name: str, n_seeds: int, occupant_folder: Path):
         run_poshs, "poshs", config, poshs, config.train_episodes, config.test_episodes, occupants
     )
     home, letters = occupants[0].config.home, config.letters[: cell.n_occupants]
-    return poshs, home, letters, config.seed_list, jax.tree.map(np.asarray, result)
+    return Rerun(poshs, home, letters, config.seed_list, jax.tree.map(np.asarray, result))
 
 
 def read_unit_arrays(path: Path) -> tuple[dict[str, np.ndarray], dict]:
@@ -314,12 +325,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def rerun_as_saved(name: str, unit: Mapping[str, np.ndarray], occupant_folder: Path):
+def rerun_as_saved(name: str, unit: Mapping[str, np.ndarray], occupant_folder: Path) -> Rerun:
     """``rerun_cell`` on the unit's seeds; ValueError if the run does not identify as the saved
     unit did (other code, config or occupants)."""
     n_seeds = np.asarray(unit["phase"]).shape[0]
     rerun = rerun_cell(name, n_seeds, occupant_folder)
-    if not np.array_equal(rerun[-1].log.identified, unit["identified"]):
+    if not np.array_equal(rerun.result.log.identified, unit["identified"]):
         raise ValueError(
             f"{name}: run again, the cell identifies otherwise than the saved unit (other code, "
             "config or occupants than made it)"
@@ -328,22 +339,21 @@ def rerun_as_saved(name: str, unit: Mapping[str, np.ndarray], occupant_folder: P
     return rerun
 
 
-def press_evidence_lines(rerun, weights: Sequence[float] = PRIOR_WEIGHTS) -> list[str]:
-    """Per seed of a ``rerun_cell`` result: the log evidence (nats) of the final pool's press
-    counts (its active entries) under each prior weight, as differences from the configured
+def press_evidence_lines(rerun: Rerun, weights: Sequence[float] = PRIOR_WEIGHTS) -> list[str]:
+    """Per seed of a cell run again: the log evidence (nats) of the final pool's press counts
+    (its active entries) under each prior weight, as differences from the configured
     ``press_prior``'s, and the weight they favour."""
     from bayes_home.shs import press_log_evidence
 
-    poshs, _, _, seeds, result = rerun
+    prior, pool = rerun.poshs.press_prior, rerun.result.state
     lines = [
-        f"press counts' log evidence (nats) against press_prior {poshs.press_prior:g}, "
+        f"press counts' log evidence (nats) against press_prior {prior:g}, "
         f"weights {' / '.join(f'{w:g}' for w in weights)}:"
     ]
-    for index, seed in enumerate(seeds):
-        pool = result.state
+    for index, seed in enumerate(rerun.seeds):
         counts = np.asarray(pool.presses[index])[np.asarray(pool.active[index])]
         evidence = np.array([float(press_log_evidence(counts, w)) for w in weights])
-        own = float(press_log_evidence(counts, poshs.press_prior))
+        own = float(press_log_evidence(counts, prior))
         lines.append(
             f"  seed {seed}: {' / '.join(f'{e - own:+.1f}' for e in evidence)}; most probable "
             f"{weights[int(np.argmax(evidence))]:g}"
@@ -351,7 +361,7 @@ def press_evidence_lines(rerun, weights: Sequence[float] = PRIOR_WEIGHTS) -> lis
     return lines
 
 
-def trace_unit(rerun) -> None:
+def trace_unit(rerun: Rerun) -> None:
     """Print ``trace_lines`` of every seed of a cell run again (``rerun_as_saved``)."""
     import jax
 

@@ -207,9 +207,10 @@ def test_an_unknown_cell_is_named_before_anything_runs(tmp_path):
         identification_errors.rerun_cell("poshs_n9", 1, tmp_path)
 
 
-def test_a_cell_run_again_that_identifies_otherwise_is_refused(monkeypatch, capsys, tmp_path):
-    """--trace runs the cell again; if it does not identify as the saved unit did (other code,
-    config or occupants), it says so and traces nothing."""
+@pytest.mark.parametrize("flag", ["--trace", "--press-evidence"])
+def test_a_cell_run_again_that_identifies_otherwise_is_refused(monkeypatch, capsys, tmp_path, flag):
+    """--trace and --press-evidence run the cell again; if it does not identify as the saved
+    unit did (other code, config or occupants), they say so and print nothing of the run."""
     from types import SimpleNamespace
 
     unit = hand_unit()
@@ -218,35 +219,25 @@ def test_a_cell_run_again_that_identifies_otherwise_is_refused(monkeypatch, caps
 
     def rerun(name, n_seeds, folder):
         ran.append((name, n_seeds, folder))
-        return None, None, ("a", "b"), [0, 1], otherwise
+        return identification_errors.Rerun(None, None, ("a", "b"), [0, 1], otherwise)
 
     monkeypatch.setattr(identification_errors, "rerun_cell", rerun)
     path = saved(tmp_path, unit)
-    assert identification_errors.main(["--trace", "--occupants", str(tmp_path), str(path)]) == 2
+    assert identification_errors.main([flag, "--occupants", str(tmp_path), str(path)]) == 2
     assert ran == [("poshs_n2", 2, tmp_path)]
     captured = capsys.readouterr()
     assert "poshs_n2: run again, the cell identifies otherwise than the saved unit" in captured.err
     assert "identifies as the saved unit" not in captured.out and "seed 0" not in captured.out
-
-
-def _sequence_log_evidence(counts, prior):
-    """The presses' log evidence by scipy (Dirichlet-multinomial less its coefficient)."""
-    from scipy.special import gammaln
-    from scipy.stats import dirichlet_multinomial
-
-    total = 0.0
-    for state in np.asarray(counts, float).reshape(-1, 5):
-        if state.sum():
-            coefficient = gammaln(state.sum() + 1) - gammaln(state + 1).sum()
-            total += dirichlet_multinomial.logpmf(state, np.full(5, prior / 5), state.sum())
-            total -= coefficient
-    return total
+    assert "log evidence" not in captured.out
 
 
 def test_press_evidence_reads_each_seeds_active_entries():
     """Per seed, the evidence of the active entries' counts only (a free slot's counts would
-    change it), as differences from the configured prior's, and the weight they favour."""
+    change it), as differences from the configured prior's, and the weight they favour. The
+    evidence itself is checked against scipy in tests/bayes_home/test_shs.py."""
     from types import SimpleNamespace
+
+    from bayes_home.shs import press_log_evidence
 
     presses = np.zeros((2, 3, 2, 5))
     presses[0, 0, 0, 0], presses[0, 1, 1, 4] = 6.0, 9.0  # seed 0: one button per state
@@ -254,13 +245,15 @@ def test_press_evidence_reads_each_seeds_active_entries():
     presses[1, 1, 0] = 40.0  # a free slot's leftovers
     active = np.array([[True, True, False], [True, False, False]])
     result = SimpleNamespace(state=SimpleNamespace(presses=presses, active=active))
-    rerun = (SimpleNamespace(press_prior=1.0), None, ("a", "b"), [3, 4], result)
+    rerun = identification_errors.Rerun(
+        SimpleNamespace(press_prior=1.0), None, "ab", [3, 4], result
+    )
     weights = (0.2, 1.0, 5.0)
     lines = identification_errors.press_evidence_lines(rerun, weights)
     assert lines[0].startswith("press counts' log evidence (nats) against press_prior 1")
     for line, seed, counts in ((lines[1], 3, presses[0, :2]), (lines[2], 4, presses[1, :1])):
-        own = _sequence_log_evidence(counts, 1.0)
-        differences = [_sequence_log_evidence(counts, w) - own for w in weights]
+        own = float(press_log_evidence(counts, 1.0))
+        differences = [float(press_log_evidence(counts, w)) - own for w in weights]
         best = weights[int(np.argmax(differences))]
         expected = " / ".join(f"{d:+.1f}" for d in differences)
         assert line == f"  seed {seed}: {expected}; most probable {best:g}"
