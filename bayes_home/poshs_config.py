@@ -49,15 +49,13 @@ class PoshsConfig:
     # them (reward units; ``bayes_home.shs.PRESS_SAVING``, ``WRONG_MOVE_COST``): threshold 1/2.
     press_saving: float = PRESS_SAVING
     wrong_move_cost: float = WRONG_MOVE_COST
-    # [choice] Dirichlet prior weight of each entry's press probabilities at an (activity, T, H):
-    # 5 = one pseudo-press per action (Laplace's rule of succession), so a state needs 4 presses
-    # of a button and no other before pressing it pays ((4 + 1) / (4 + 5) > 1/2). The trained
-    # pools' counts are more probable under sparser priors (shs.press_log_evidence), and with
-    # weight 1 one press suffices ((1 + 0.2) / 2): Table 2's targets all hold then, but the SHS
-    # shapes its early training episodes, each shaped variant opens an entry, and with more
-    # day-to-day variability the 16 slots fill and identification falls far below the oracle's
-    # (README, "Smart homes that act").
-    press_prior: float = 5.0
+    # [choice] Dirichlet prior weight of each entry's press probabilities at an (activity, T, H),
+    # spread evenly over the 5 actions: 1 (Perks's prior, 1/5 pseudo-press per action), so one
+    # press of a button and no other makes pressing it pay ((1 + 0.2) / (1 + 1) > 1/2). Trained
+    # occupants do one thing per state: the trained pools' counts are more probable under 1 than
+    # under Laplace's 5 (one pseudo-press per action, 4 presses needed) in every pool of Table 2's
+    # seeds (shs.press_log_evidence; README, "Smart homes that act", with what each gives).
+    press_prior: float = 1.0
     # [choice] "gates": an applied SHS acts only when its belief in one entry is at least this;
     # otherwise `none`. Acting on a split belief moves TH the way one occupant would, the other
     # occupant (indifferent to humidity, content anywhere in its band) stays there, and its

@@ -212,8 +212,8 @@ def press_log_evidence(counts, prior: float) -> jax.Array:
     under :func:`press_probabilities`' model: each state's buttons drawn from its own
     probabilities, those from the symmetric Dirichlet of total weight ``prior`` (the
     Dirichlet-multinomial marginal likelihood without the multinomial coefficient, which does not
-    depend on ``prior``), summed over the states: what trained counts say of a prior weight
-    (``PoshsConfig.press_prior``; ``scripts/identification_errors.py --press-evidence``)."""
+    depend on ``prior``). Summed over the states; comparing priors on trained counts is how the
+    POSHS's default was chosen (``PoshsConfig.press_prior``)."""
     counts = jnp.asarray(counts, jnp.float32)
     weight = jnp.float32(prior)
     per_state = (

@@ -42,7 +42,7 @@ RULES: dict[str, dict[str, Any]] = {
     "gates, shadow training (before)": {"acting": "gates", "shadow_training": True},
     "expected gain, shadow training": {"shadow_training": True},
     "expected gain, wrong move costs 2": {"wrong_move_cost": 2.0},
-    "expected gain, prior weight 1": {"press_prior": 1.0},
+    "expected gain, prior weight 5": {"press_prior": 5.0},
     "expected gain (default)": {},
 }
 

@@ -59,9 +59,9 @@ OCCUPANT_MODELS = ("default", "paper")
 _OCCUPANT_KEYS = ("occupant_model", "clothing_spread")  # the top-level keys every config shares
 
 
-# [choice] Experiment A's pool slots: one entry per occupant and outfit on the grid (15 at N = 5);
-# measured in configs/exp_a.toml.
-EXP_A_CAPACITY = 16
+# [choice] Experiment A's pool slots: an entry per occupant and outfit on the grid (15 at N = 5)
+# and per way the SHS's first presses shaped an outfit; measured in configs/exp_a.toml.
+EXP_A_CAPACITY = 24
 # [choice] The experiments' POSHS trains with its actions applied (SPEC §4 allows either), so it
 # learns its occupants' TH as they settle with it acting. Trained in shadow mode, its applied test
 # moves (e.g. a press everyone but one outfit makes, which that outfit then keeps) left readings

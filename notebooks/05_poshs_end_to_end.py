@@ -124,8 +124,9 @@ np.testing.assert_allclose(q[:, 0, 3, 4, incT], 0.95 * -np.array([0.75, 0.25]), 
 # learns them, but acts on a quantity it can read more directly: the chance that the occupant
 # would press a button here (exercise 1 compares the two). For entry i, `press_probabilities`
 # turns the counts of what its occupant pressed at this (activity, T, H) into probabilities,
-# with one imaginary press of each of the 5 actions (a Laplace prior, so an unseen state gives
-# 1/5 each). The belief mixes the entries: p(a) = Σ_i b(i) P_i(a).
+# with a fifth of an imaginary press of each of the 5 actions (a Dirichlet prior of total
+# weight 1, so an unseen state gives 1/5 each). The belief mixes the entries:
+# p(a) = Σ_i b(i) P_i(a).
 #
 # Pressing button a for the occupant pays off when they would have pressed it: it saves them
 # one press (their effort costs 1 reward). When they would not have, it costs them about a
@@ -157,22 +158,32 @@ plt.show()
 # The gain line crosses zero at p = 1/2 when a wrong move costs as much as a press saves,
 # and at 2/3 when it costs twice as much.
 #
-# How many sightings does an entry need before it presses? With the Laplace prior, a state
-# where the occupant pressed `incT` three times has p = (3 + 1) / (3 + 5) = 1/2: not enough.
-# A fourth press gives 5/9:
+# How many sightings does an entry need before it presses? Its press probabilities start from
+# a prior of total weight 1: a fifth of an imaginary press per button. Trained occupants do one
+# thing in a state, and their counts are far more probable under this sparse prior than under
+# Laplace's one imaginary press per button (weight 5). One press of `incT` gives
+# p = (1 + 0.2) / (1 + 1) = 0.6: enough. Had the occupant also once left TH alone there,
+# p = 1.2 / 3 = 0.4: it waits. Under Laplace's prior it would take four presses, 5/9:
 
 # %%
 from bayes_home.shs import press_probabilities
 from experiments.settings import experiment_poshs_config
 
-prior = experiment_poshs_config().press_prior  # total weight of the imaginary presses: 5
+prior = experiment_poshs_config().press_prior  # total weight of the imaginary presses: 1
 threshold = press_threshold(1.0, 1.0)
-for times in (3, 4):
-    counts = jnp.zeros(5).at[incT].set(times)
+once = jnp.zeros(5).at[incT].set(1)
+seen = {"incT once": once, "incT once, TH left alone once": once.at[SHS_NONE].set(1)}
+for name, counts in seen.items():
     p_incT = press_probabilities(counts, prior)[incT]
-    print(f"incT pressed {times} times: p(incT) = {p_incT:.3f}, press? {p_incT > threshold}")
-assert not press_probabilities(jnp.zeros(5).at[incT].set(3), prior)[incT] > threshold
-assert press_probabilities(jnp.zeros(5).at[incT].set(4), prior)[incT] > threshold
+    print(f"{name}: p(incT) = {p_incT:.3f}, press? {p_incT > threshold}")
+for times in (3, 4):
+    p_incT = press_probabilities(jnp.zeros(5).at[incT].set(times), 5.0)[incT]
+    print(
+        f"Laplace's prior, incT {times} times: p(incT) = {p_incT:.3f}, press? {p_incT > threshold}"
+    )
+assert press_probabilities(seen["incT once"], prior)[incT] > threshold
+assert not press_probabilities(seen["incT once, TH left alone once"], prior)[incT] > threshold
+assert not press_probabilities(jnp.zeros(5).at[incT].set(3), 5.0)[incT] > threshold
 
 # %% [markdown]
 # Mixing by the belief has a useful side. At an episode's start, at 18 °C, every occupant in
@@ -209,7 +220,7 @@ assert not gain_expected((split @ jnp.stack([wants_incT, wants_decT]))[incT], in
 # 3. test it on `TEST_EPISODES` episodes per occupant, its pool and Q-tables frozen.
 #
 # The experiments' POSHS (`experiment_poshs_config`) reads TH as points of the home's grid. It
-# has 16 pool slots and acts by the expected gain, also during training: its entries then
+# has 24 pool slots and acts by the expected gain, also during training: its entries then
 # learn the TH their occupants settle on while it is acting. Its settings:
 
 # %%
@@ -503,9 +514,9 @@ plt.show()
 # TH-setting steps per episode instead of seven or eight. Those three are not wasted moves: in
 # one step both may press, the SHS first and then the occupant, who is still not comfortable.
 # With the default settings (150 training episodes) the POSHS gets most of the way, with a gain
-# share of about 0.9, as in the README's Table 2 (0.80–0.90 over 5 seeds). After only a few
+# share of about 0.9, as in the README's Table 2 (0.80–0.91 over 5 seeds). After only a few
 # dozen training episodes (the test suite's small run) it presses less, since an entry presses
-# only where it has seen four presses. The presses the POSHS leaves to the occupant are mostly
+# only where it has seen its occupant press. The presses the POSHS leaves to the occupant are mostly
 # the last ones before the occupant's own TH (section 5).
 #
 # Three facts of the figure are checked on every run: the oracle SHS raises the reward over

@@ -614,7 +614,7 @@ plt.show()
 #
 # The same occupants, the same number of training and test episodes, the same protocol: the
 # POSHS of the experiments (`experiments.settings.experiment_poshs_config()`: readings on the
-# home's grid, 16 pool slots, trained with its actions applied) with Experiment A's random stream
+# home's grid, 24 pool slots, trained with its actions applied) with Experiment A's random stream
 # for this seed. As the baseline, each occupant alone (no SHS) for `TEST_EPISODES` episodes, with
 # Table 2's random stream. Both SHSs are scored as the experiments score them
 # (`experiments.scores.identification_fields`), which we check against our own scoring.

@@ -40,8 +40,8 @@ import numpy as np
 FIELDS = ("occupant", "phase", "identified", "predicted", "oracle_predicted", "jsd_known")
 # A score within this of a multiple of the step is on it (float32 divergences are ~1e-4 off).
 LEVEL_TOLERANCE = 1e-3
-# The press priors --press-evidence compares: Laplace's (5, the default), Jeffreys's (2.5) and
-# Perks's (1) total weight over the five actions, and one sparser.
+# The press priors --press-evidence compares: Perks's (1, the default), Jeffreys's (2.5) and
+# Laplace's (5) total weight over the five actions, and one sparser.
 PRIOR_WEIGHTS = (0.2, 1.0, 2.5, 5.0)
 
 

@@ -512,14 +512,14 @@ def test_every_entry_agreeing_acts_on_a_split_belief(expected_gain, params, solo
     _, log = expected_gain(jax.random.key(SEED), pool, params, 0, 0.0)
     # twin entries score every reading alike: 1/2 each, up to float32 normalisation
     np.testing.assert_allclose(np.asarray(log.belief)[:, :2], 0.5, atol=1e-6)
-    # P(decT) = (10 + 1) / (10 + 5) = 0.73 under both entries (press_prior 5): above 1/2.
+    # P(decT) = (10 + 0.2) / (10 + 1) = 0.93 under both entries (press_prior 1): above 1/2.
     assert np.all(np.asarray(log.shs_action) == DEC_T)
 
 
 def test_entries_that_disagree_under_a_split_belief_do_not_act(expected_gain, params, solo):
     pool = _pressing_pool(solo[2], [DEC_T, INC_T], twin=True)
     _, log = expected_gain(jax.random.key(SEED), pool, params, 0, 0.0)
-    # P(decT) = P(incT) = (11 + 1) / 2 / 15 = 0.4 ≤ 1/2: pressing either does not pay.
+    # P(decT) = P(incT) = (10.2 + 0.2) / 2 / 11 = 0.47 ≤ 1/2: pressing either does not pay.
     assert np.all(np.asarray(log.shs_action) == SHS_NONE)
 
 
@@ -528,9 +528,9 @@ def test_the_entry_the_belief_settles_on_decides(expected_gain, params, solo):
     _, log = expected_gain(jax.random.key(SEED), pool, params, 0, 0.0)
     belief = _gating_belief(pool, log)
     belief_in_a = np.concatenate([[0.5], np.asarray(log.belief)[:-1, 0]])
-    assert CONFIG.press_prior == 5.0  # one pseudo-press per action: (10 + 1) / 15, 1 / 15
-    p_dec = belief_in_a * 11 / 15 + (1 - belief_in_a) * 1 / 15
-    p_inc = belief_in_a * 1 / 15 + (1 - belief_in_a) * 11 / 15
+    assert CONFIG.press_prior == 1.0  # 1/5 pseudo-press per action: (10 + 0.2) / 11, 0.2 / 11
+    p_dec = belief_in_a * 10.2 / 11 + (1 - belief_in_a) * 0.2 / 11
+    p_inc = belief_in_a * 0.2 / 11 + (1 - belief_in_a) * 10.2 / 11
     expected = np.select([p_dec > 0.5, p_inc > 0.5], [DEC_T, INC_T], SHS_NONE)
     np.testing.assert_array_equal(np.asarray(log.shs_action), expected)
     assert (belief < 1.0).any() and (expected == DEC_T).any() and (expected == SHS_NONE).any()
@@ -668,13 +668,17 @@ def test_an_action_tried_by_half_the_belief_is_not_known():
     assert int(_greedy_proposal(config, pool).action) == SHS_NONE
 
 
-@pytest.mark.parametrize(("presses", "expected"), [(3, SHS_NONE), (4, INC_T)])
-def test_a_press_pays_only_above_the_threshold(presses, expected):
-    """Expected gain (the default rule): with the prior of 5 pseudo-presses, 3 presses of incT
+@pytest.mark.parametrize(
+    ("prior", "presses", "expected"),
+    [(5.0, 3, SHS_NONE), (5.0, 4, INC_T), (1.0, 0, SHS_NONE), (1.0, 1, INC_T)],
+)
+def test_a_press_pays_only_above_the_threshold(prior, presses, expected):
+    """Expected gain (the default rule): with a prior of 5 pseudo-presses, 3 presses of incT
     seen at a state give p(incT) = (3 + 1) / (3 + 5) = 1/2, exactly the threshold of equal
-    saving and cost, which does not pay; 4 give 5/9, which does, and the move is sure."""
-    config = PoshsConfig(capacity=3)
-    assert config.press_prior == 5.0 and config.press_threshold == 0.5
+    saving and cost, which does not pay; 4 give 5/9, which does, and the move is sure. Under the
+    default prior of 1, one press gives (1 + 0.2) / 2 = 0.6 and pays; none gives 1/5."""
+    config = PoshsConfig(capacity=3, press_prior=prior)
+    assert PoshsConfig().press_prior == 1.0 and config.press_threshold == 0.5
     pool = init_pool(config, HOME)
     pool = pool._replace(
         active=pool.active.at[0].set(True),
@@ -779,7 +783,8 @@ def test_applied_test_phase_presses_only_what_pays_and_yields(result):
     start = np.zeros(CONFIG.capacity)
     start[known] = 1.0 / len(known)
     counts = np.asarray(pool.presses, np.float64)
-    probability = (counts + 1.0) / (counts.sum(-1, keepdims=True) + 5.0)  # press_prior 5
+    prior = CONFIG.press_prior
+    probability = (counts + prior / 5) / (counts.sum(-1, keepdims=True) + prior)
     t_move, h_move = np.array([1, -1, 0, 0, 0]), np.array([0, 0, 1, -1, 0])
     temperatures, humidities = np.asarray(HOME.grid.temperatures), np.asarray(HOME.grid.humidities)
     checked = 0

@@ -19,6 +19,7 @@ from experiments.exp_a import (
     load_exp_a_config,
     run_exp_a,
 )
+from experiments.metrics import NEW
 from experiments.paper import PAPER_TABLE1
 from experiments.poshs_cell import PoshsUnitResult
 from experiments.runner import first_occupants, load_unit, save_unit
@@ -150,10 +151,15 @@ def test_identification_is_above_chance(tiny_run):
     folder, summary, _ = tiny_run
     with np.load(folder / "units" / "poshs_n2.npz") as unit:
         training = unit["phase"][0] == 0
-        correct = unit["predicted"][:, training] == unit["occupant"][:, training]
-    # Two occupants whose comfortable temperatures differ by about 1 °C per activity: after its
-    # first few episodes the POSHS tells them apart (paper, Fig. 2: ~85% quickly, then ~100%).
-    assert correct[:, 5:].mean() > CHANCE_TWO_OCCUPANTS
+        predicted, occupant = unit["predicted"][:, training], unit["occupant"][:, training]
+    # Two occupants whose comfortable temperatures differ by about 1 °C per activity. In
+    # training an episode unlike every entry is declared new and opens one (each occupant and
+    # outfit, and early on each way the SHS's first presses shaped them): fewer of them as the
+    # pool learns, and an episode matched to a known entry mostly names the right occupant.
+    known = predicted != NEW
+    assert (predicted[known] == occupant[known]).mean() > CHANCE_TWO_OCCUPANTS
+    half = predicted.shape[1] // 2
+    assert (~known[:, half:]).sum() < (~known[:, :half]).sum()
     assert summary["oracle"]["2"]["mean_accuracy"]["mean"] > CHANCE_TWO_OCCUPANTS
 
 
