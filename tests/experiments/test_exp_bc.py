@@ -13,6 +13,7 @@ from bayes_home.baselines.controller import NeuralShsConfig
 from bayes_home.cli import main
 from experiments.acting_rules import FOLDER, RULES, acting_rules_experiment, selected_rules
 from experiments.acting_rules import main as acting_rules_main
+from experiments.exp_a import load_exp_a_config
 from experiments.exp_bc import (
     DEFAULT_CONFIGS,
     NeuralExperimentConfig,
@@ -26,6 +27,7 @@ from experiments.intervals import format_interval, interval_summary
 from experiments.paper import PAPER_TABLE1, PAPER_TABLE2
 from experiments.report import write_report
 from experiments.runner import run_experiment
+from experiments.settings import experiment_poshs_config
 from tests.experiments.hand_scores import SAME_SUM, hand_mean, hand_scores, unit_arrays
 
 TINY_TRAIN_EPISODES = 8  # network training episodes: enough to exercise learning and the pool
@@ -64,6 +66,16 @@ def test_the_packaged_tomls_are_the_papers_protocol():
         assert config.neural.significance == {"lstm": 0.18, "transformer": 0.11}[network]
         assert config.occupant_training.episodes == 350
     assert load_neural_experiment_config(DEFAULT_CONFIGS["lstm"]) == default_config("lstm")
+
+
+def test_every_packaged_toml_runs_the_poshs_of_the_settings():
+    """Table 2's POSHS is written in four places: ``experiment_poshs_config`` (which
+    ``experiments.acting_rules`` runs) and ``[poshs]`` of exp_a/b/c.toml (which ``reproduce``
+    runs); a slot count or prior changed in one and not the others would split them."""
+    expected = experiment_poshs_config()
+    assert load_exp_a_config().poshs == expected
+    for network in ("lstm", "transformer"):
+        assert default_config(network).poshs == expected
 
 
 @pytest.mark.parametrize(
